@@ -1,0 +1,21 @@
+"""mapexplore: reinforcement learning for autonomous exploration and mapping of floor plans."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+GYM_ID = "mapexplore/Explore-v0"
+
+
+def _register_gymnasium() -> None:
+    import gymnasium
+
+    if GYM_ID not in gymnasium.registry:
+        gymnasium.register(
+            id=GYM_ID,
+            entry_point="mapexplore.envs.gym_env:ExploreGymEnv",
+            max_episode_steps=1000,
+        )
+
+
+_register_gymnasium()

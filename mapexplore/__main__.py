@@ -1,0 +1,59 @@
+"""``python -m mapexplore``: the Hydra app."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from mapexplore.envs.factory import ConfigError
+
+log = logging.getLogger("mapexplore")
+
+
+def run(cfg: DictConfig, out_dir: Path) -> dict:
+    """Run the configured job into ``out_dir`` and return its summary (callable from tests)."""
+    from hydra.utils import instantiate
+
+    from mapexplore.envs.factory import make_base_env, make_sim_params
+    from mapexplore.rollout import WallAvoider, run_rollout
+
+    env_cfg = OmegaConf.to_container(cfg.env, resolve=True)
+    sim = make_sim_params(env_cfg)
+    mapper = instantiate(cfg.slam)
+    if env_cfg.get("num_envs") not in (None, 1):
+        raise ConfigError("the rollout job drives one robot: set env.num_envs=null")
+    env = make_base_env(
+        env_cfg["floorplan"], sim=sim, mapper=mapper, start=env_cfg.get("start", "all"),
+        seed=int(cfg.seed), emit_map=True,
+    )
+    env.set_seed(int(cfg.seed))
+    policy = WallAvoider(sim.robot.max_linear, sim.robot.max_angular, seed=int(cfg.seed))
+    r = cfg.rollout
+    return run_rollout(env, policy, int(r.steps), out_dir, gif=bool(r.gif),
+                       frame_every=int(r.frame_every), scale=float(r.scale))
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def _app(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+
+    from mapexplore.floorplan.model import FloorPlanError
+
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        run(cfg, out_dir)
+    except (ConfigError, FloorPlanError) as exc:
+        log.error("%s", exc)
+        sys.exit(2)
+
+
+def main() -> None:
+    _app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,259 @@
+"""Readers for floor plans in the formats users already have.
+
+* native YAML (``walls`` + ``starts``), see :mod:`mapexplore.floorplan.model`;
+* ROS ``map_server`` maps: a ``map.yaml`` naming a PGM/PNG image, its ``resolution``, ``origin``,
+  ``negate``, ``occupied_thresh`` and ``free_thresh``;
+* HouseExpo JSON: the ``verts`` polygon of the house outline in metres.
+
+Occupied (or unknown) pixels of a ROS map become wall segments with pymunk's own marching
+squares (:func:`pymunk.autogeometry.march_hard`) followed by Douglas-Peucker simplification.
+Imported plans take their starts from a sidecar ``<stem>.starts.yaml`` (``starts: {name: [x, y,
+yaw]}``) when one exists, otherwise from free poses picked deterministically from the seed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy import ndimage
+
+from mapexplore.floorplan.model import (
+    DEFAULT_ROBOT_RADIUS,
+    DEFAULT_WALL_THICKNESS,
+    FloorPlan,
+    FloorPlanError,
+    Start,
+    parse_plan_dict,
+    parse_starts,
+    rasterise_walls,
+)
+
+PLANS_DIR = Path(__file__).parent / "plans"
+#: Extra clearance beyond the robot radius for automatically picked starts, in metres.
+AUTO_START_MARGIN = 0.15
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.stem for p in PLANS_DIR.glob("*.yaml"))
+
+
+def load_floorplan(
+    name_or_path: str | Path,
+    *,
+    seed: int = 0,
+    robot_radius: float = DEFAULT_ROBOT_RADIUS,
+    resolution: float = 0.05,
+    num_auto_starts: int = 4,
+) -> FloorPlan:
+    """Load a built-in plan by name, or a native YAML, ROS map YAML or HouseExpo JSON file.
+
+    Args:
+        name_or_path: ``maze``, ``apartment``, ``apartment2`` or a path.
+        seed: Seed for picking starts of an imported plan that has no sidecar.
+        robot_radius: Starts must be at least this far from every wall.
+        resolution: Raster cell size in metres for the free area and the maps.
+        num_auto_starts: How many starts to pick for an imported plan without a sidecar.
+
+    Raises:
+        FloorPlanError: naming the file and the problem.
+    """
+    key = str(name_or_path)
+    if key in builtin_names():
+        path = PLANS_DIR / f"{key}.yaml"
+    else:
+        path = Path(key).expanduser()
+        if not path.is_file():
+            raise FloorPlanError(
+                f"{key}: no such floor plan file, and not a built-in plan "
+                f"(built-ins: {', '.join(builtin_names())})"
+            )
+    src = str(path)
+    suffix = path.suffix.lower()
+    if suffix in (".yaml", ".yml"):
+        data = _read_yaml(path)
+        if isinstance(data, dict) and "image" in data:
+            plan = _from_ros(path, data, seed, robot_radius, resolution, num_auto_starts)
+        else:
+            plan = parse_plan_dict(data, src, resolution)
+    elif suffix == ".json":
+        plan = _from_houseexpo(path, seed, robot_radius, resolution, num_auto_starts)
+    else:
+        raise FloorPlanError(
+            f"{src}: unknown floor plan format {suffix!r}; expected .yaml (native or ROS "
+            "map_server) or .json (HouseExpo)"
+        )
+    return plan.validate(robot_radius)
+
+
+def _read_yaml(path: Path) -> object:
+    try:
+        return yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FloorPlanError(f"{path}: cannot read file ({exc})") from exc
+    except yaml.YAMLError as exc:
+        raise FloorPlanError(f"{path}: malformed YAML ({exc})") from exc
+
+
+# --------------------------------------------------------------------------- ROS map_server
+def _from_ros(
+    path: Path, meta: dict, seed: int, radius: float, resolution: float, n_auto: int
+) -> FloorPlan:
+    src = str(path)
+    for key in ("image", "resolution", "origin"):
+        if key not in meta:
+            raise FloorPlanError(f"{src}: ROS map YAML lacks key {key!r}")
+    try:
+        res = float(meta["resolution"])
+        origin = [float(v) for v in meta["origin"]][:2]
+        negate = int(meta.get("negate", 0))
+        occ_t = float(meta.get("occupied_thresh", 0.65))
+        free_t = float(meta.get("free_thresh", 0.196))
+    except (TypeError, ValueError) as exc:
+        raise FloorPlanError(f"{src}: malformed ROS map value ({exc})") from exc
+    if res <= 0 or len(origin) != 2:
+        raise FloorPlanError(f"{src}: 'resolution' must be positive and 'origin' [x, y, yaw]")
+    image_path = (path.parent / str(meta["image"])).resolve()
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(image_path) as im:
+            pixels = np.asarray(im.convert("L"), dtype=np.float64)
+    except (OSError, UnidentifiedImageError) as exc:
+        raise FloorPlanError(f"{src}: cannot read map image {image_path} ({exc})") from exc
+    occ = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
+    free = occ < free_t
+    _ = occ_t  # unknown and occupied pixels are both solid for the simulator
+    walls = _contours_to_walls(~free, res, origin)
+    if len(walls) == 0:
+        raise FloorPlanError(f"{src}: the map image has no free pixels bounded by walls")
+    thickness = float(meta.get("wall_thickness", DEFAULT_WALL_THICKNESS))
+    starts = _sidecar_or_auto_starts(path, meta, walls, thickness, seed, radius, resolution, n_auto)
+    return FloorPlan(path.stem, walls, starts, thickness, src, resolution, {"format": "ros"})
+
+
+def _contours_to_walls(solid: np.ndarray, res: float, origin: list[float]) -> np.ndarray:
+    """Trace the boundary of ``solid`` pixels into simplified wall segments (metres)."""
+    import pymunk
+    from pymunk.autogeometry import march_hard, simplify_curves
+
+    padded = np.pad(solid, 1, constant_values=True)
+    h, w = padded.shape
+
+    def sample(point: tuple[float, float]) -> float:
+        return float(padded[int(round(point[1])), int(round(point[0]))])
+
+    lines = march_hard(pymunk.BB(0, 0, w - 1, h - 1), w, h, 0.5, sample)
+    rows = padded.shape[0] - 2  # image height without padding
+    segs = []
+    for line in lines:
+        pts = simplify_curves(line, 0.75)
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            # padded pixel (px, py) -> image pixel (px-1, py-1); image row 0 is the top.
+            ax, ay = origin[0] + (a[0] - 0.5) * res, origin[1] + (rows - a[1] + 0.5) * res
+            bx, by = origin[0] + (b[0] - 0.5) * res, origin[1] + (rows - b[1] + 0.5) * res
+            if math.hypot(bx - ax, by - ay) > 1e-9:
+                segs.append([ax, ay, bx, by])
+    return np.asarray(segs, dtype=np.float64).reshape(-1, 4)
+
+
+# --------------------------------------------------------------------------- HouseExpo
+def _from_houseexpo(
+    path: Path, seed: int, radius: float, resolution: float, n_auto: int
+) -> FloorPlan:
+    src = str(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FloorPlanError(f"{src}: cannot read file ({exc})") from exc
+    except json.JSONDecodeError as exc:
+        raise FloorPlanError(f"{src}: malformed JSON ({exc})") from exc
+    if not isinstance(data, dict) or "verts" not in data:
+        raise FloorPlanError(f"{src}: HouseExpo JSON lacks key 'verts'")
+    try:
+        verts = np.asarray(data["verts"], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise FloorPlanError(f"{src}: 'verts' must be a list of [x, y]") from exc
+    if verts.ndim != 2 or verts.shape[1] != 2 or len(verts) < 3:
+        raise FloorPlanError(f"{src}: 'verts' must be a polygon of at least 3 [x, y] points")
+    walls = np.concatenate([verts, np.roll(verts, -1, axis=0)], axis=1)
+    walls = walls[np.hypot(walls[:, 2] - walls[:, 0], walls[:, 3] - walls[:, 1]) > 1e-9]
+    name = str(data.get("id", path.stem))
+    meta = {"format": "houseexpo", "room_category": data.get("room_category", {})}
+    starts = _sidecar_or_auto_starts(
+        path, data, walls, DEFAULT_WALL_THICKNESS, seed, radius, resolution, n_auto
+    )
+    return FloorPlan(name, walls, starts, DEFAULT_WALL_THICKNESS, src, resolution, meta)
+
+
+# --------------------------------------------------------------------------- starts
+def _sidecar_or_auto_starts(
+    path: Path,
+    meta: dict,
+    walls: np.ndarray,
+    thickness: float,
+    seed: int,
+    radius: float,
+    resolution: float,
+    n_auto: int,
+) -> tuple[Start, ...]:
+    sidecar = path.with_name(f"{path.stem}.starts.yaml")
+    if sidecar.is_file():
+        data = _read_yaml(sidecar)
+        if not isinstance(data, dict) or "starts" not in data:
+            raise FloorPlanError(f"{sidecar}: expected a mapping with key 'starts'")
+        return parse_starts(data["starts"], str(sidecar))
+    if "starts" in meta:
+        return parse_starts(meta["starts"], str(path))
+    return auto_starts(walls, thickness, n_auto, seed, radius, resolution, str(path))
+
+
+def auto_starts(
+    walls: np.ndarray,
+    thickness: float,
+    n: int,
+    seed: int,
+    radius: float = DEFAULT_ROBOT_RADIUS,
+    resolution: float = 0.05,
+    source: str = "<memory>",
+) -> tuple[Start, ...]:
+    """Pick ``n`` well-spread free poses in the largest enclosed region, from the seed.
+
+    The first pose is drawn uniformly among cells with enough clearance; each next one is the
+    candidate farthest from those already chosen (ties broken by the seeded draw order).
+    """
+    probe = FloorPlan("probe", walls, (), thickness, source, resolution)
+    grid = probe.grid
+    labels, count = ndimage.label(~probe.wall_mask)
+    border = set(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]).tolist())
+    sizes = ndimage.sum_labels(np.ones_like(labels), labels, index=np.arange(1, count + 1))
+    inner = [(size, lab) for lab, size in enumerate(sizes, start=1) if lab not in border]
+    if not inner:
+        raise FloorPlanError(f"{source}: no enclosed free space; the outer wall is open")
+    region = labels == max(inner)[1]
+    clearance = ndimage.distance_transform_edt(~probe.wall_mask) * resolution
+    ok = region & (clearance >= radius + AUTO_START_MARGIN + resolution)
+    rows, cols = np.nonzero(ok)
+    if len(rows) == 0:
+        raise FloorPlanError(f"{source}: no free pose with enough clearance for the robot")
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(rows))
+    xs, ys = grid.cell_centres()
+    pts = np.stack([xs[cols[order]], ys[rows[order]]], axis=1)
+    chosen = [0]
+    dist = np.hypot(*(pts - pts[0]).T)
+    while len(chosen) < min(n, len(pts)):
+        nxt = int(np.argmax(dist))
+        chosen.append(nxt)
+        dist = np.minimum(dist, np.hypot(*(pts - pts[nxt]).T))
+    yaws = rng.uniform(-math.pi, math.pi, size=len(chosen))
+    return tuple(
+        Start(f"auto{i}", float(pts[j, 0]), float(pts[j, 1]), float(yaw))
+        for i, (j, yaw) in enumerate(zip(chosen, yaws, strict=True))
+    )
+
+
+__all__ = ["auto_starts", "builtin_names", "load_floorplan", "rasterise_walls"]

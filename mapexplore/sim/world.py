@@ -1,0 +1,262 @@
+"""The physical world: a pymunk space per robot, walls as static polygons, a differential-drive
+robot as a dynamic circle whose wheel speeds track a (v, ω) setpoint through a PID loop.
+
+The RL action is a setpoint, as in the thesis's control loop (§4.1): the policy says how fast
+to go and turn; the low-level controller, limited in acceleration, decides what the wheels do
+over the physics substeps of one control period. Contacts with walls are resolved by pymunk's
+solver, so a robot at top speed cannot pass through a wall, and each contact is reported.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+from pymunk._chipmunk import lib as _cp  # direct accessors: 3-4x cheaper than properties
+
+from mapexplore.floorplan.model import FloorPlan
+
+ROBOT_COLLISION_TYPE = 1
+
+
+@dataclass(frozen=True, slots=True)
+class RobotParams:
+    """Differential-drive robot; defaults are a TurtleBot3 Burger.
+
+    Args:
+        radius: Body radius in metres.
+        mass: Body mass in kg.
+        max_linear: Largest forward speed in m/s.
+        max_angular: Largest turn rate in rad/s.
+        max_linear_acc: Acceleration limit of the wheel controller, m/s².
+        max_angular_acc: Angular acceleration limit, rad/s².
+        allow_reverse: Accept negative linear setpoints (thesis §5.5.1, fix 1).
+    """
+
+    radius: float = 0.105
+    mass: float = 1.0
+    max_linear: float = 0.22
+    max_angular: float = 2.84
+    max_linear_acc: float = 2.5
+    max_angular_acc: float = 12.0
+    allow_reverse: bool = False
+
+    def __post_init__(self) -> None:
+        for key in ("radius", "mass", "max_linear", "max_angular"):
+            if getattr(self, key) <= 0:
+                raise ValueError(f"robot.{key} must be positive, got {getattr(self, key)}")
+
+    @property
+    def action_low(self) -> np.ndarray:
+        return np.array([-self.max_linear if self.allow_reverse else 0.0, -self.max_angular])
+
+    @property
+    def action_high(self) -> np.ndarray:
+        return np.array([self.max_linear, self.max_angular])
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerParams:
+    """PID velocity controller run at every physics substep.
+
+    The controller output is an acceleration, clipped to the robot's limits and integrated
+    into the wheel command; the integral term is clamped against wind-up when a wall blocks
+    the robot.
+    """
+
+    kp: float = 12.0
+    ki: float = 2.0
+    kd: float = 0.0
+    integral_limit: float = 0.2
+
+
+@dataclass(frozen=True, slots=True)
+class WorldParams:
+    """Timing of one control step.
+
+    Args:
+        control_period: Seconds between two actions (default 0.2 s, 5 Hz).
+        physics_dt: Physics substep in seconds; must divide the control period.
+    """
+
+    control_period: float = 0.2
+    physics_dt: float = 0.05
+
+    @property
+    def substeps(self) -> int:
+        n = round(self.control_period / self.physics_dt)
+        if n < 1 or abs(n * self.physics_dt - self.control_period) > 1e-9:
+            raise ValueError(
+                f"world.physics_dt ({self.physics_dt}) must divide world.control_period "
+                f"({self.control_period})"
+            )
+        return n
+
+
+class World:
+    """``n`` robots in one pymunk space over a floor plan; robots do not collide with each other.
+
+    All robots share one space and one set of static walls (a shape filter puts the robots in
+    one non-colliding group), so a batch costs one ``space.step`` per substep, not ``n``.
+
+    Args:
+        plan: The floor plan.
+        n: Number of robots.
+        robot: Robot parameters.
+        controller: PID gains.
+        world: Control period and physics substep.
+    """
+
+    def __init__(
+        self,
+        plan: FloorPlan,
+        n: int = 1,
+        robot: RobotParams | None = None,
+        controller: ControllerParams | None = None,
+        world: WorldParams | None = None,
+    ) -> None:
+        self.plan = plan
+        self.n = n
+        self.robot = robot or RobotParams()
+        self.world = world or WorldParams()
+        self.substeps = self.world.substeps
+        self.dt = self.world.physics_dt
+        self.controller = controller or ControllerParams()
+        # per robot: wheel command v, ω and PID state (integral, previous error) per channel
+        self._state = [[0.0] * 6 for _ in range(n)]
+        self.contact = np.zeros(n, dtype=bool)
+        self._touching: set[int] = set()
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.collision_slop = 0.001
+        for rect in plan.wall_rectangles:
+            wall = pymunk.Poly(self.space.static_body, [tuple(p) for p in rect])
+            wall.friction = 0.0
+            self.space.add(wall)
+        self.bodies: list[pymunk.Body] = []
+        self.controls: list[pymunk.Body] = []
+        self._index: dict[pymunk.Shape, int] = {}
+        for i in range(n):
+            self._add_robot(i)
+
+        # Contacts are tracked by their begin/separate events (once per contact, not per
+        # substep): a robot touched a wall during a step if a contact began in it or one was
+        # still open at its end.
+        def begin(arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+            i = self._robot_of(arbiter)
+            self._open[i] += 1
+            self._touching.add(i)
+
+        def separate(arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+            i = self._robot_of(arbiter)
+            self._open[i] = max(self._open[i] - 1, 0)
+
+        self._open = [0] * n
+        self.space.on_collision(ROBOT_COLLISION_TYPE, None, begin=begin, separate=separate)
+
+    def _robot_of(self, arbiter: pymunk.Arbiter) -> int:
+        a, b = arbiter.shapes
+        return self._index[a] if a in self._index else self._index[b]
+
+    def _add_robot(self, i: int) -> None:
+        r = self.robot
+        body = pymunk.Body(r.mass, pymunk.moment_for_circle(r.mass, 0.0, r.radius))
+        shape = pymunk.Circle(body, r.radius)
+        shape.friction = 0.0
+        shape.elasticity = 0.0
+        shape.collision_type = ROBOT_COLLISION_TYPE
+        shape.filter = pymunk.ShapeFilter(group=1)  # robots never touch each other
+        # The wheels: a kinematic control body whose velocity is the wheel command, tied to
+        # the robot by velocity-only joints of bounded force (pymunk's "tank" pattern). The
+        # wheels cannot push through a wall (contacts are hard constraints) and the joints
+        # stop sideways sliding except where a wall pushes.
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
+        pivot.max_bias = 0.0
+        pivot.max_force = r.mass * 50.0
+        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
+        gear.max_bias = 0.0
+        gear.max_force = body.moment * 500.0
+        self.space.add(body, shape, control, pivot, gear)
+        self.bodies.append(body)
+        self.controls.append(control)
+        self._index[shape] = i
+
+    # ------------------------------------------------------------------ state
+    def poses(self) -> np.ndarray:
+        """True poses ``(n, 3)``: x, y in metres and yaw wrapped to ``[-pi, pi)``."""
+        out = np.empty((self.n, 3))
+        for i, b in enumerate(self.bodies):
+            x, y = b.position
+            a = b.angle
+            out[i] = (x, y, (a + math.pi) % (2 * math.pi) - math.pi)
+        return out
+
+    def place(self, idx: np.ndarray, poses: np.ndarray) -> None:
+        """Teleport robots ``idx`` to ``poses`` at rest and reset their controllers."""
+        for i, pose in zip(idx, poses, strict=True):
+            b = self.bodies[i]
+            b.position = (float(pose[0]), float(pose[1]))
+            b.angle = float(pose[2])
+            b.velocity = (0.0, 0.0)
+            b.angular_velocity = 0.0
+            self.controls[i].velocity = (0.0, 0.0)
+            self.controls[i].angular_velocity = 0.0
+            self.space.reindex_shapes_for_body(b)
+            self._state[i] = [0.0] * 6
+            self.contact[i] = False
+
+    @property
+    def command(self) -> np.ndarray:
+        """The wheel-level command ``(n, 2)`` after acceleration limits."""
+        return np.array([st[:2] for st in self._state])
+
+    # ------------------------------------------------------------------ dynamics
+    def step(self, setpoints: np.ndarray) -> np.ndarray:
+        """Advance one control period towards ``setpoints`` ``(n, 2)``; return contact flags.
+
+        At every substep each robot's PID turns the speed error (setpoint minus the body's
+        measured forward speed and turn rate) into an acceleration, which is clipped to the
+        robot's limits and integrated into the wheel command. The integral is clamped
+        against wind-up while a wall blocks the robot.
+        """
+        r, pid = self.robot, self.controller
+        target = np.clip(setpoints, r.action_low, r.action_high).tolist()
+        dt = self.dt
+        kp, ki, kd, lim = pid.kp, pid.ki, pid.kd, pid.integral_limit
+        dv_max, dw_max = r.max_linear_acc * dt, r.max_angular_acc * dt
+        v_lo, v_hi, w_hi = (-r.max_linear if r.allow_reverse else 0.0), r.max_linear, r.max_angular
+        self._touching.clear()
+        cos, sin = math.cos, math.sin
+        get_angle, get_vel, get_w = _cp.cpBodyGetAngle, _cp.cpBodyGetVelocity, _cp.cpBodyGetAngularVelocity
+        set_vel, set_w = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity
+        robots = [
+            (b._body, c._body, st, tv, tw)
+            for b, c, st, (tv, tw) in zip(self.bodies, self.controls, self._state, target, strict=True)
+        ]
+        for _ in range(self.substeps):
+            for body, control, st, tv, tw in robots:
+                a = get_angle(body)
+                c, s = cos(a), sin(a)
+                vel = get_vel(body)
+                # PID on forward speed: st = [v, w, int_v, prev_v, int_w, prev_w]
+                e = tv - (vel.x * c + vel.y * s)
+                st[2] = min(max(st[2] + e * dt, -lim), lim)
+                acc = kp * e + ki * st[2] + kd * (e - st[3]) / dt
+                st[3] = e
+                v = min(max(st[0] + min(max(acc * dt, -dv_max), dv_max), v_lo), v_hi)
+                # PID on turn rate
+                e = tw - get_w(body)
+                st[4] = min(max(st[4] + e * dt, -lim), lim)
+                acc = kp * e + ki * st[4] + kd * (e - st[5]) / dt
+                st[5] = e
+                w = min(max(st[1] + min(max(acc * dt, -dw_max), dw_max), -w_hi), w_hi)
+                st[0], st[1] = v, w
+                set_vel(control, (v * c, v * s))
+                set_w(control, w)
+            self.space.step(dt)
+        self.contact = np.array(self._open, dtype=bool)
+        self.contact[list(self._touching)] = True
+        return self.contact

@@ -1,0 +1,313 @@
+"""Log-odds occupancy grids, their inverse sensor model, completeness and entropy.
+
+Definitions used throughout the project:
+
+* A cell is **known** once any beam has updated it (gmapping publishes such cells; never
+  observed cells are unknown, ``-1`` in a ROS map).
+* The published (ternary) map, as in thesis eq. 2.23: unknown cells have ``p = 0.5``; a known
+  cell is **occupied** (``p = 1``) when its occupancy probability exceeds the occupancy
+  threshold (0.6), otherwise **free** (``p = 0``).
+* **Map completeness** ``c_t`` = (known cells inside the plan's free mask) / (cells of the free
+  mask), where the free mask is the plan's reachable free space rasterised on the same grid
+  (:attr:`FloorPlan.free_mask`). It is 0 before the first scan and 1 when every free cell has
+  been seen.
+* **Map entropy** (thesis eq. 4.4) of the published map:
+  ``H = -sum_c [p log p + (1-p) log(1-p)]`` in nats, which for a ternary map is
+  ``(number of unknown cells) * ln 2``.
+
+The inverse sensor model traces every beam through the grid (Amanatides-Woo traversal):
+cells before the end point get ``l_free``, the end cell of a beam that hit something gets
+``l_occ``. Each cell is updated at most once per scan, and hits take precedence over passes.
+Counts of known cells are kept incrementally, so completeness and entropy cost nothing per
+step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from mapexplore.floorplan.model import GridSpec
+
+UNKNOWN, FREE, OCCUPIED = -1, 0, 100  # ROS OccupancyGrid values
+
+
+@dataclass(frozen=True, slots=True)
+class GridParams:
+    """Inverse sensor model and thresholds (thesis Table B.1: 0.05 m cells, threshold 0.6).
+
+    Args:
+        l_occ: Log-odds added to a cell a beam ended in.
+        l_free: Log-odds added to a cell a beam passed through (negative).
+        l_clamp: Log-odds are clamped to ``[-l_clamp, l_clamp]``.
+        occupancy_threshold: A known cell with ``p > threshold`` is occupied.
+    """
+
+    l_occ: float = 0.85
+    l_free: float = -0.4
+    l_clamp: float = 6.0
+    occupancy_threshold: float = 0.6
+
+    def __post_init__(self) -> None:
+        if not self.l_occ > 0 > self.l_free:
+            raise ValueError("slam.grid needs l_occ > 0 > l_free")
+        if not 0.5 <= self.occupancy_threshold < 1:
+            raise ValueError("slam.grid.occupancy_threshold must be in [0.5, 1)")
+
+    @property
+    def occupied_logodds(self) -> float:
+        p = self.occupancy_threshold
+        return math.log(p / (1 - p))
+
+
+@numba.njit(cache=True, nogil=True)
+def integrate_scan(
+    logodds: np.ndarray,
+    stamp: np.ndarray,
+    scan_id: int,
+    free_mask: np.ndarray,
+    pose: np.ndarray,
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    start_dist: np.ndarray,
+    max_range: float,
+    origin_x: float,
+    origin_y: float,
+    res: float,
+    l_occ: float,
+    l_free: float,
+    clamp: float,
+    counts: np.ndarray,
+) -> None:
+    """Integrate one scan taken at ``pose`` into one grid (in place).
+
+    ``stamp`` holds, per cell, the id of the last scan that updated it (0: never, so a cell is
+    known iff its stamp is positive); ``scan_id`` must grow by one per call. ``counts`` is
+    ``[known cells, known cells in the free mask]`` and is kept up to date. Beam ``k`` marks
+    free space only beyond ``start_dist[k]`` metres (see :func:`beam_start_distances`).
+    """
+    h, w = logodds.shape
+    x0 = (pose[0] - origin_x) / res
+    y0 = (pose[1] - origin_y) / res
+    yaw = pose[2]
+    n = ranges.shape[0]
+    n_known = 0
+    n_known_free = 0
+    for pass_hits in (True, False):
+        delta = l_occ if pass_hits else l_free
+        for k in range(n):
+            rng = ranges[k]
+            hit = rng < max_range
+            if pass_hits and not hit:
+                continue
+            a = yaw + angles[k]
+            dx = math.cos(a)
+            dy = math.sin(a)
+            x1 = x0 + rng * dx / res
+            y1 = y0 + rng * dy / res
+            c_end = int(math.floor(x1))
+            r_end = int(math.floor(y1))
+            if pass_hits:
+                c = c_end
+                r = r_end
+                steps = 0
+            else:
+                # Amanatides-Woo traversal from start_dist along the beam to the end cell.
+                d0 = start_dist[k]
+                if d0 >= rng:
+                    continue
+                xs = x0 + d0 * dx / res
+                ys = y0 + d0 * dy / res
+                c = int(math.floor(xs))
+                r = int(math.floor(ys))
+                step_c = 1 if dx > 0 else -1
+                step_r = 1 if dy > 0 else -1
+                t_dc = abs(1.0 / dx) if dx != 0.0 else 1e30
+                t_dr = abs(1.0 / dy) if dy != 0.0 else 1e30
+                t_mc = ((c + 1 - xs) if dx > 0 else (xs - c)) * t_dc
+                t_mr = ((r + 1 - ys) if dy > 0 else (ys - r)) * t_dr
+                steps = abs(c_end - c) + abs(r_end - r)
+                if hit:
+                    steps -= 1  # the end cell was updated by the hit pass
+            for i in range(steps + 1):
+                if r < 0 or r >= h or c < 0 or c >= w:
+                    break
+                if stamp[r, c] != scan_id:
+                    if stamp[r, c] == 0:
+                        n_known += 1
+                        if free_mask[r, c]:
+                            n_known_free += 1
+                    stamp[r, c] = scan_id
+                    v = logodds[r, c] + delta
+                    logodds[r, c] = min(max(v, -clamp), clamp)
+                if i == steps:
+                    break
+                if t_mc < t_mr:
+                    c += step_c
+                    t_mc += t_dc
+                else:
+                    r += step_r
+                    t_mr += t_dr
+    counts[0] += n_known
+    counts[1] += n_known_free
+
+
+def beam_start_distances(num_beams: int, resolution: float, coarsest: int = 16) -> np.ndarray:
+    """Where each beam starts marking free space, so that near the robot only some beams do.
+
+    Close to the robot many beams cross the same cells. Beams whose index is a multiple of
+    ``coarsest`` trace from the robot; a beam whose index has largest power-of-two divisor
+    ``s < coarsest`` traces only from the distance where beams ``2s`` apart are more than
+    ``0.9 * resolution`` apart. Two rays closer than a cell's width cannot both miss a cell
+    between them, so every cell crossed by the full fan is still crossed by a traced beam
+    (up to one-cell wedges beside corners that the next scan fills). On an apartment this
+    traces 2-4x fewer cells than every beam from the robot.
+    """
+    dtheta = 2 * math.pi / num_beams
+    out = np.zeros(num_beams)
+    for k in range(num_beams):
+        level = coarsest
+        if k:
+            level = min(k & -k, coarsest)
+        if level < coarsest:
+            out[k] = 0.9 * resolution / (2 * level * dtheta)
+    return out
+
+
+class OccupancyGrids:
+    """``n`` log-odds grids on one :class:`GridSpec`, with incremental known-cell counts.
+
+    Args:
+        spec: The grid geometry.
+        n: Number of grids (one per robot, or per particle).
+        free_mask: Cells of the plan's free space, for completeness.
+        params: Inverse sensor model.
+    """
+
+    def __init__(
+        self, spec: GridSpec, n: int, free_mask: np.ndarray, params: GridParams | None = None
+    ) -> None:
+        if free_mask.shape != spec.shape:
+            raise ValueError(f"free mask shape {free_mask.shape} != grid shape {spec.shape}")
+        self.spec = spec
+        self.params = params or GridParams()
+        self.free_mask = np.ascontiguousarray(free_mask, dtype=np.bool_)
+        self.free_total = int(self.free_mask.sum())
+        self.logodds = np.zeros((n, *spec.shape), dtype=np.float32)
+        self.stamp = np.zeros((n, *spec.shape), dtype=np.int32)  # last scan id; 0 = unknown
+        self._scan_id = np.zeros(n, dtype=np.int64)
+        self.counts = np.zeros((n, 2), dtype=np.int64)  # known cells, known free-mask cells
+        self._starts: np.ndarray | None = None
+
+    @property
+    def n(self) -> int:
+        return self.logodds.shape[0]
+
+    def _start_dist(self, num_beams: int) -> np.ndarray:
+        if self._starts is None or len(self._starts) != num_beams:
+            self._starts = beam_start_distances(num_beams, self.spec.resolution)
+        return self._starts
+
+    def clear(self, idx: np.ndarray) -> None:
+        self.logodds[idx] = 0.0
+        self.stamp[idx] = 0
+        self._scan_id[idx] = 0
+        self.counts[idx] = 0
+
+    def integrate(
+        self, i: int, pose: np.ndarray, ranges: np.ndarray, angles: np.ndarray, max_range: float
+    ) -> None:
+        """Integrate one scan ``ranges`` taken at ``pose`` into grid ``i``."""
+        self._scan_id[i] += 1
+        spec, p = self.spec, self.params
+        integrate_scan(
+            self.logodds[i],
+            self.stamp[i],
+            int(self._scan_id[i]),
+            self.free_mask,
+            np.ascontiguousarray(pose, dtype=np.float64),
+            np.ascontiguousarray(ranges, dtype=np.float64),
+            angles,
+            self._start_dist(len(angles)),
+            max_range,
+            spec.origin_x,
+            spec.origin_y,
+            spec.resolution,
+            p.l_occ,
+            p.l_free,
+            p.l_clamp,
+            self.counts[i],
+        )
+
+    def completeness(self) -> np.ndarray:
+        """Map completeness ``c_t`` of each grid, in ``[0, 1]``."""
+        return self.counts[:, 1] / max(self.free_total, 1)
+
+    def entropy(self) -> np.ndarray:
+        """Entropy (nats) of each published ternary map: unknown cells times ``ln 2``."""
+        cells = self.spec.width * self.spec.height
+        return (cells - self.counts[:, 0]) * math.log(2.0)
+
+    def ternary(self, i: int) -> np.ndarray:
+        """The published map of grid ``i``: int8 ``-1`` unknown, ``0`` free, ``100`` occupied."""
+        return ternary_map(self.logodds[i], self.stamp[i] > 0, self.params.occupied_logodds)
+
+
+def ternary_map(logodds: np.ndarray, known: np.ndarray, occupied_logodds: float) -> np.ndarray:
+    """Threshold log-odds into the ROS ternary convention (row 0 = lowest y)."""
+    out = np.full(logodds.shape, UNKNOWN, dtype=np.int8)
+    out[known] = FREE
+    out[known & (logodds > occupied_logodds)] = OCCUPIED
+    return out
+
+
+def probabilities(ternary: np.ndarray) -> np.ndarray:
+    """Thesis eq. 2.23: ``p = 0.5`` unknown, ``0`` free, ``1`` occupied."""
+    p = np.full(ternary.shape, 0.5)
+    p[ternary == FREE] = 0.0
+    p[ternary == OCCUPIED] = 1.0
+    return p
+
+
+def map_entropy(p: np.ndarray) -> float:
+    """Thesis eq. 4.4 over any probability grid, in nats (``0 log 0 = 0``)."""
+    p = np.asarray(p, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = -(p * np.log(p) + (1 - p) * np.log(1 - p))
+    return float(np.nan_to_num(h, nan=0.0).sum())
+
+
+def map_completeness(ternary: np.ndarray, free_mask: np.ndarray) -> float:
+    """Share of ``free_mask`` cells that are known in ``ternary``."""
+    total = int(free_mask.sum())
+    return float(((ternary != UNKNOWN) & free_mask).sum()) / max(total, 1)
+
+
+def save_ros_map(ternary: np.ndarray, spec: GridSpec, stem: str | Path) -> tuple[Path, Path]:
+    """Write ``stem.pgm`` + ``stem.yaml`` in ROS ``map_server`` format; return both paths.
+
+    Values follow ``map_saver``: occupied 0 (black), free 254, unknown 205, with
+    ``negate: 0``, ``occupied_thresh: 0.65``, ``free_thresh: 0.196``.
+    """
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    img = np.full(ternary.shape, 205, dtype=np.uint8)
+    img[ternary == FREE] = 254
+    img[ternary == OCCUPIED] = 0
+    img = img[::-1]  # image row 0 is the top (largest y)
+    pgm = stem.with_suffix(".pgm")
+    with open(pgm, "wb") as f:
+        f.write(f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode())
+        f.write(img.tobytes())
+    yml = stem.with_suffix(".yaml")
+    yml.write_text(
+        f"image: {pgm.name}\n"
+        f"resolution: {spec.resolution}\n"
+        f"origin: [{spec.origin_x}, {spec.origin_y}, 0.0]\n"
+        "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n"
+    )
+    return pgm, yml
