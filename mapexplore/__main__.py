@@ -27,14 +27,25 @@ def run(cfg: DictConfig, out_dir: Path) -> dict:
     if env_cfg.get("num_envs") not in (None, 1):
         raise ConfigError("the rollout job drives one robot: set env.num_envs=null")
     env = make_base_env(
-        env_cfg["floorplan"], sim=sim, mapper=mapper, start=env_cfg.get("start", "all"),
-        seed=int(cfg.seed), emit_map=True,
+        env_cfg["floorplan"],
+        sim=sim,
+        mapper=mapper,
+        start=env_cfg.get("start", "all"),
+        seed=int(cfg.seed),
+        emit_map=True,
     )
     env.set_seed(int(cfg.seed))
     policy = WallAvoider(sim.robot.max_linear, sim.robot.max_angular, seed=int(cfg.seed))
     r = cfg.rollout
-    return run_rollout(env, policy, int(r.steps), out_dir, gif=bool(r.gif),
-                       frame_every=int(r.frame_every), scale=float(r.scale))
+    return run_rollout(
+        env,
+        policy,
+        int(r.steps),
+        out_dir,
+        gif=bool(r.gif),
+        frame_every=int(r.frame_every),
+        scale=float(r.scale),
+    )
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")

@@ -23,8 +23,10 @@ class _Canvas:
         g = plan.grid
         self.plan, self.scale = plan, scale
         self.x0, self.y_top = g.origin_x, g.origin_y + g.height * g.resolution
-        self.size = (max(1, round(g.width * g.resolution * scale)),
-                     max(1, round(g.height * g.resolution * scale)))
+        self.size = (
+            max(1, round(g.width * g.resolution * scale)),
+            max(1, round(g.height * g.resolution * scale)),
+        )
 
     def px(self, x: float, y: float) -> tuple[float, float]:
         return ((x - self.x0) * self.scale, (self.y_top - y) * self.scale)
@@ -99,15 +101,18 @@ def render_frame(
 
 def _draw_walls(draw, cv: _Canvas, colour=PLAN_WALL, width: int | None = None) -> None:
     for rect in cv.plan.wall_rectangles:
-        draw.polygon([cv.px(x, y) for x, y in rect], fill=colour if width is None else None,
-                     outline=colour)
+        draw.polygon(
+            [cv.px(x, y) for x, y in rect], fill=colour if width is None else None, outline=colour
+        )
 
 
 def _draw_robot(draw, cv: _Canvas, pose: np.ndarray, radius: float, colour) -> None:
     u, v = cv.px(pose[0], pose[1])
     r = max(radius * cv.scale, 2.0)
     draw.ellipse([u - r, v - r, u + r, v + r], outline=colour, width=2)
-    hu, hv = cv.px(pose[0] + 1.6 * radius * np.cos(pose[2]), pose[1] + 1.6 * radius * np.sin(pose[2]))
+    hu, hv = cv.px(
+        pose[0] + 1.6 * radius * np.cos(pose[2]), pose[1] + 1.6 * radius * np.sin(pose[2])
+    )
     draw.line([(u, v), (hu, hv)], fill=colour, width=2)
 
 
@@ -121,8 +126,14 @@ def save_animation(frames: Sequence[np.ndarray], path: str | Path, fps: float = 
         from PIL import Image
 
         images = [Image.fromarray(f) for f in frames]
-        images[0].save(path, save_all=True, append_images=images[1:],
-                       duration=max(1, round(1000 / fps)), loop=0, optimize=False)
+        images[0].save(
+            path,
+            save_all=True,
+            append_images=images[1:],
+            duration=max(1, round(1000 / fps)),
+            loop=0,
+            optimize=False,
+        )
         return path
     if path.suffix.lower() == ".mp4":
         try:

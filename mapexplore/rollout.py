@@ -48,7 +48,10 @@ class WallAvoider:
         if self.rng.random() < 0.05:
             self._bias = float(self.rng.normal(0.0, 0.6))
         if scan[ahead].min() < self.clearance:
-            side = scan[(rel > 0) & (rel < math.pi / 2)].mean() - scan[(rel < 0) & (rel > -math.pi / 2)].mean()
+            side = (
+                scan[(rel > 0) & (rel < math.pi / 2)].mean()
+                - scan[(rel < 0) & (rel > -math.pi / 2)].mean()
+            )
             return np.array([0.0, math.copysign(self.max_angular * 0.6, side)])
         window = np.abs(rel) < math.radians(70)
         best = rel[window][np.argmax(scan[window])] + self._bias
@@ -56,8 +59,16 @@ class WallAvoider:
         return np.array([self.max_linear, w])
 
 
-def run_rollout(env, policy: WallAvoider, steps: int, out_dir: Path, *, gif: bool = True,
-                frame_every: int = 2, scale: float = 40.0) -> dict:
+def run_rollout(
+    env,
+    policy: WallAvoider,
+    steps: int,
+    out_dir: Path,
+    *,
+    gif: bool = True,
+    frame_every: int = 2,
+    scale: float = 40.0,
+) -> dict:
     """Drive ``policy`` for ``steps`` control steps in a single-robot mapped env.
 
     Writes ``map.png``, ``map.pgm``/``map.yaml`` (ROS map_server), ``trajectory.csv``,
@@ -82,8 +93,17 @@ def run_rollout(env, policy: WallAvoider, steps: int, out_dir: Path, *, gif: boo
         c = float(td[COMPLETENESS].item())
         bar.set_postfix(completeness=f"{c:.1%}", contacts=contacts, refresh=False)
         if gif and t % frame_every == 0:
-            frames.append(render_frame(plan, td[SLAM_MAP].numpy(), traj[-1], td["scan"].numpy(),
-                                       np.array(traj), scale=scale, text=f"t={t + 1}  c={c:.1%}"))
+            frames.append(
+                render_frame(
+                    plan,
+                    td[SLAM_MAP].numpy(),
+                    traj[-1],
+                    td["scan"].numpy(),
+                    np.array(traj),
+                    scale=scale,
+                    text=f"t={t + 1}  c={c:.1%}",
+                )
+            )
     ternary = td[SLAM_MAP].numpy()
     Image.fromarray(map_rgb(ternary)[::-1]).save(out_dir / "map.png")
     save_ros_map(ternary, plan.grid, out_dir / "map")

@@ -12,7 +12,7 @@ robot:
   allow_reverse: false
 controller:
   kp: 12.0
-  ki: 2.0
+  ki: 0.0
   kd: 0.0
   integral_limit: 0.2
 world:

@@ -28,9 +28,7 @@ def build_dataclass(cls: type, values: Mapping[str, Any] | None, prefix: str) ->
     allowed = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(values) - set(allowed))
     if unknown:
-        raise ConfigError(
-            f"unknown key {prefix}.{unknown[0]}; allowed keys: {', '.join(allowed)}"
-        )
+        raise ConfigError(f"unknown key {prefix}.{unknown[0]}; allowed keys: {', '.join(allowed)}")
     try:
         return cls(**values)
     except (TypeError, ValueError) as exc:

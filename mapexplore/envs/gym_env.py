@@ -110,6 +110,10 @@ class ExploreGymEnv(gym.Env):
 
         scan, true = self._last
         return render_frame(
-            self.plan, self._mapper.ternary(0), true[0], scan[0], np.array(self._trajectory),
+            self.plan,
+            self._mapper.ternary(0),
+            true[0],
+            scan[0],
+            np.array(self._trajectory),
             robot_radius=self.sim.robot.radius,
         )

@@ -101,7 +101,9 @@ class MappingTransform(Transform):
         return td
 
     # ------------------------------------------------------------------ torchrl hooks
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
         m = self.mapper
         idx = np.arange(m.n)
         if tensordict is not None and "_reset" in tensordict.keys():

@@ -1,8 +1,8 @@
 """Inspect floor plans from the command line.
 
-    python -m mapexplore.floorplan info NAME_OR_PATH [--json]
-    python -m mapexplore.floorplan render NAME_OR_PATH out.png
-    python -m mapexplore.floorplan list
+python -m mapexplore.floorplan info NAME_OR_PATH [--json]
+python -m mapexplore.floorplan render NAME_OR_PATH out.png
+python -m mapexplore.floorplan list
 """
 
 from __future__ import annotations
@@ -29,8 +29,11 @@ def describe(plan: FloorPlan) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m mapexplore.floorplan", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m mapexplore.floorplan",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     info = sub.add_parser("info", help="print name, free area, bounds and starts")
     info.add_argument("plan", help="built-in name or path (.yaml native/ROS, .json HouseExpo)")

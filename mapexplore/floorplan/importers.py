@@ -13,6 +13,7 @@ yaw]}``) when one exists, otherwise from free poses picked deterministically fro
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -125,8 +126,11 @@ def _from_ros(
     except (OSError, UnidentifiedImageError) as exc:
         raise FloorPlanError(f"{src}: cannot read map image {image_path} ({exc})") from exc
     occ = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
-    free = occ < free_t
-    _ = occ_t  # unknown and occupied pixels are both solid for the simulator
+    free = occ < free_t  # occupied (> occupied_thresh) and unknown pixels are both solid
+    if not 0 <= free_t <= occ_t <= 1:
+        raise FloorPlanError(f"{src}: need 0 <= free_thresh <= occupied_thresh <= 1")
+    if not free.any():
+        raise FloorPlanError(f"{src}: zero free area: no pixel of {image_path.name} is free")
     walls = _contours_to_walls(~free, res, origin)
     if len(walls) == 0:
         raise FloorPlanError(f"{src}: the map image has no free pixels bounded by walls")
@@ -151,7 +155,7 @@ def _contours_to_walls(solid: np.ndarray, res: float, origin: list[float]) -> np
     segs = []
     for line in lines:
         pts = simplify_curves(line, 0.75)
-        for a, b in zip(pts[:-1], pts[1:], strict=True):
+        for a, b in itertools.pairwise(pts):
             # padded pixel (px, py) -> image pixel (px-1, py-1); image row 0 is the top.
             ax, ay = origin[0] + (a[0] - 0.5) * res, origin[1] + (rows - a[1] + 0.5) * res
             bx, by = origin[0] + (b[0] - 0.5) * res, origin[1] + (rows - b[1] + 0.5) * res

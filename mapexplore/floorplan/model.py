@@ -198,9 +198,7 @@ class FloorPlan:
         src = self.source
         open_space = ~self.wall_mask
         labels, _ = ndimage.label(open_space)  # 4-connectivity by default
-        border = np.unique(
-            np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-        )
+        border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
         keep = set()
         for s in self.starts:
             row, col = self.grid.world_to_cell(s.x, s.y)
@@ -251,17 +249,23 @@ def distance_to_walls(points: np.ndarray, rects: np.ndarray) -> np.ndarray:
 def rasterise_walls(walls: np.ndarray, thickness: float, grid: GridSpec) -> np.ndarray:
     """Mark cells whose centre lies in a wall rectangle thickened to at least one cell.
 
-    A band at least one cell wide cannot be crossed by a 4-connected step, so a closed
-    drawing never leaks through a thin wall because of the raster.
+    The rectangle is taken half-open (``-h <= d < h`` across and along), so a wall of
+    thickness ``k`` cells covers ``k`` rows of centres and areas stay unbiased. A band at
+    least one cell wide cannot be crossed by a 4-connected step, so a closed drawing never
+    leaks through a thin wall because of the raster.
     """
     mask = np.zeros(grid.shape, dtype=bool)
     xs, ys = grid.cell_centres()
-    half = max(thickness, grid.resolution) / 2 + 1e-6  # closed band, robust to rounding
+    half = max(thickness, grid.resolution) / 2
+    eps = 1e-7 * grid.resolution  # keeps ties on the same side despite rounding
     for x0, y0, x1, y1 in walls:
+        if (x1, y1) < (x0, y0):  # one orientation per direction: ties fall the same way
+            x0, y0, x1, y1 = x1, y1, x0, y0
         length = math.hypot(x1 - x0, y1 - y0)
         ux, uy = ((x1 - x0) / length, (y1 - y0) / length) if length > 0 else (1.0, 0.0)
-        lo_x, hi_x = min(x0, x1) - half, max(x0, x1) + half
-        lo_y, hi_y = min(y0, y1) - half, max(y0, y1) + half
+        pad = half + grid.resolution  # the exact test below decides; this only bounds it
+        lo_x, hi_x = min(x0, x1) - pad, max(x0, x1) + pad
+        lo_y, hi_y = min(y0, y1) - pad, max(y0, y1) + pad
         c0, c1 = np.searchsorted(xs, lo_x), np.searchsorted(xs, hi_x, side="right")
         r0, r1 = np.searchsorted(ys, lo_y), np.searchsorted(ys, hi_y, side="right")
         if c0 >= c1 or r0 >= r1:
@@ -269,7 +273,12 @@ def rasterise_walls(walls: np.ndarray, thickness: float, grid: GridSpec) -> np.n
         gx, gy = np.meshgrid(xs[c0:c1] - x0, ys[r0:r1] - y0)
         along = gx * ux + gy * uy
         across = -gx * uy + gy * ux
-        inside = (along >= -half) & (along <= length + half) & (np.abs(across) <= half)
+        inside = (
+            (along >= -half - eps)
+            & (along < length + half - eps)
+            & (across >= -half - eps)
+            & (across < half - eps)
+        )
         mask[r0:r1, c0:c1] |= inside
     return mask
 

@@ -54,7 +54,12 @@ class LidarParams:
 
 @numba.njit(cache=True, nogil=True)
 def _scan_one(
-    edges: np.ndarray, x: float, y: float, yaw: float, dxs: np.ndarray, dys: np.ndarray,
+    edges: np.ndarray,
+    x: float,
+    y: float,
+    yaw: float,
+    dxs: np.ndarray,
+    dys: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """Exact first-hit distances of the beams ``(dxs, dys)`` from ``(x, y)`` against ``edges``.

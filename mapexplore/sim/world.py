@@ -67,7 +67,7 @@ class ControllerParams:
     """
 
     kp: float = 12.0
-    ki: float = 2.0
+    ki: float = 0.0
     kd: float = 0.0
     integral_limit: float = 0.2
 
@@ -175,10 +175,10 @@ class World:
         control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
         pivot.max_bias = 0.0
-        pivot.max_force = r.mass * 50.0
+        pivot.max_force = r.mass * 10.0  # 10 m/s², above the controller's limit
         gear = pymunk.GearJoint(control, body, 0.0, 1.0)
         gear.max_bias = 0.0
-        gear.max_force = body.moment * 500.0
+        gear.max_force = body.moment * 50.0
         self.space.add(body, shape, control, pivot, gear)
         self.bodies.append(body)
         self.controls.append(control)
@@ -230,11 +230,17 @@ class World:
         v_lo, v_hi, w_hi = (-r.max_linear if r.allow_reverse else 0.0), r.max_linear, r.max_angular
         self._touching.clear()
         cos, sin = math.cos, math.sin
-        get_angle, get_vel, get_w = _cp.cpBodyGetAngle, _cp.cpBodyGetVelocity, _cp.cpBodyGetAngularVelocity
+        get_angle, get_vel, get_w = (
+            _cp.cpBodyGetAngle,
+            _cp.cpBodyGetVelocity,
+            _cp.cpBodyGetAngularVelocity,
+        )
         set_vel, set_w = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity
         robots = [
             (b._body, c._body, st, tv, tw)
-            for b, c, st, (tv, tw) in zip(self.bodies, self.controls, self._state, target, strict=True)
+            for b, c, st, (tv, tw) in zip(
+                self.bodies, self.controls, self._state, target, strict=True
+            )
         ]
         for _ in range(self.substeps):
             for body, control, st, tv, tw in robots:

@@ -1,0 +1,44 @@
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+os.environ.setdefault("WANDB_MODE", "disabled")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def maze():
+    from mapexplore.floorplan import load_floorplan
+
+    return load_floorplan("maze")
+
+
+@pytest.fixture(scope="session")
+def apartment():
+    from mapexplore.floorplan import load_floorplan
+
+    return load_floorplan("apartment")
+
+
+def room_walls(w: float, h: float) -> list[list[float]]:
+    """A closed w x h rectangle of walls with a corner at the origin."""
+    return [[0, 0, w, 0], [w, 0, w, h], [w, h, 0, h], [0, h, 0, 0]]
+
+
+def write_plan(path: Path, data: dict) -> Path:
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def write_pgm(path: Path, img: np.ndarray) -> Path:
+    """Write a binary (P5) PGM; row 0 is the top of the image."""
+    with open(path, "wb") as f:
+        f.write(f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode())
+        f.write(img.astype(np.uint8).tobytes())
+    return path

@@ -1,0 +1,118 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import gymnasium
+import numpy as np
+import pytest
+from conftest import ROOT
+from gymnasium.utils.env_checker import check_env
+
+import mapexplore  # noqa: F401  (registers the Gymnasium id)
+from mapexplore.render import render_frame, save_animation
+
+
+def test_gymnasium_env_checker():
+    env = gymnasium.make("mapexplore/Explore-v0", floorplan="maze", render_mode="rgb_array")
+    check_env(env.unwrapped, skip_render_check=False)
+    obs, _info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3
+
+
+def test_gymnasium_same_seed_same_episode():
+    def run(seed):
+        env = gymnasium.make("mapexplore/Explore-v0", floorplan="maze")
+        env.action_space.seed(seed)
+        obs, _ = env.reset(seed=seed)
+        out = [obs["scan"]]
+        for _ in range(20):
+            obs, _r, _term, _trunc, _info = env.step(env.action_space.sample())
+            out.append(obs["scan"])
+        return np.stack(out)
+
+    np.testing.assert_array_equal(run(5), run(5))
+
+
+def test_gymnasium_reward_is_completeness_gain():
+    env = gymnasium.make("mapexplore/Explore-v0", floorplan="maze")
+    obs, _ = env.reset(seed=0)
+    c0, total = float(obs["map_completeness"][0]), 0.0
+    for _ in range(30):
+        obs, r, *_ = env.step(np.array([0.2, 0.4], np.float32))
+        total += r
+    assert total == pytest.approx(float(obs["map_completeness"][0]) - c0, abs=1e-6)
+    assert total > 0
+
+
+def test_render_frame_and_gif(tmp_path, maze):
+    t = np.full(maze.grid.shape, -1, np.int8)
+    frame = render_frame(maze, t, np.array([1.0, 1.2, 0.0]), np.full(720, 1.0), [[1, 1], [1, 1.2]])
+    assert frame.dtype == np.uint8 and frame.shape[2] == 3
+    path = save_animation([frame, frame[:, ::-1].copy()], tmp_path / "a.gif")
+    from PIL import Image
+
+    with Image.open(path) as im:
+        assert im.n_frames == 2
+    with pytest.raises(ValueError, match=r"use \.gif or \.mp4"):
+        save_animation([frame], tmp_path / "a.avi")
+
+
+def _app(*overrides, cwd=ROOT):
+    return subprocess.run(
+        [sys.executable, "-m", "mapexplore", *overrides],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_main_job_writes_outputs(tmp_path):
+    out = tmp_path / "run"
+    proc = _app("rollout.steps=40", "rollout.frame_every=5", f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for name in (
+        "map.png",
+        "map.pgm",
+        "map.yaml",
+        "episode.gif",
+        "trajectory.csv",
+        "summary.json",
+        ".hydra/config.yaml",
+    ):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["floorplan"] == "maze" and summary["steps"] == 40
+    assert 0.1 < summary["map_completeness"] <= 1.0
+    assert summary["trajectory_length_m"] > 0.3
+
+
+def test_main_job_bad_floorplan_is_a_clear_error(tmp_path):
+    proc = _app("env.floorplan=/nonexistent/plan.yaml", f"hydra.run.dir={tmp_path}")
+    assert proc.returncode == 2
+    assert "no such floor plan file" in proc.stderr + proc.stdout
+    assert "Traceback" not in proc.stderr
+
+
+def test_main_job_bad_key_is_a_clear_error(tmp_path):
+    proc = _app("env.lidar.max_range=0.1", f"hydra.run.dir={tmp_path}")
+    assert proc.returncode == 2
+    assert "bad value in env.lidar" in proc.stderr + proc.stdout
+
+
+def test_benchmark_prints_json_line():
+    proc = subprocess.run(
+        [sys.executable, "-m", "mapexplore.benchmark", "--steps", "60"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    for key in ("steps_per_s_1", "robot_steps_per_s_16", "serial_robot_steps_per_s_16"):
+        assert result[key] > 0
+    assert set(result["us_per_robot_step"]) == {"physics", "lidar", "mapping"}
