@@ -44,42 +44,55 @@ def test_completeness_on_hand_made_grid():
     assert map_completeness(t, mask) == pytest.approx(2 / 5)
 
 
-def _single_beam_grid():
-    spec = GridSpec(0.0, 0.0, 40, 5, 0.05)
-    return OccupancyGrids(spec, 1, np.ones(spec.shape, bool), GridParams())
+def _corridor():
+    """A 2 x 0.5 m corridor and its grid; the robot sits at (0.5, 0.25)."""
+    plan = FloorPlan("corridor", np.array(room_walls(2.0, 0.5), float), (Start("a", 0.5, 0.25, 0),))
+    lidar = Lidar(plan.wall_edges, LidarParams(num_beams=720))
+    grids = OccupancyGrids(plan.grid, 1, plan.free_mask, GridParams())
+    return plan, lidar, grids
 
 
-def test_inverse_sensor_model_single_beam():
-    g = _single_beam_grid()
-    pose = np.array([0.025, 0.125, 0.0])  # centre of cell (2, 0), beam along +x
-    g.integrate(0, pose, np.array([1.0]), np.array([0.0]), 10.0)
-    t = g.ternary(0)
-    row = t[2]
-    assert np.all(row[:20] == FREE)  # cells 0..19 lie before x = 1.025
-    assert row[20] == OCCUPIED  # the hit at x = 1.025 is in cell 20
-    assert np.all(row[21:] == UNKNOWN)
-    assert np.all(t[[0, 1, 3, 4]] == UNKNOWN)
-    lo = g.logodds[0, 2]
-    assert lo[0] == pytest.approx(-0.4) and lo[20] == pytest.approx(0.85)
+def _scan(lidar, grids, pose, max_range=10.0):
+    p = np.asarray(pose, float)
+    ranges = np.minimum(lidar.exact(p[None])[0], max_range)
+    grids.integrate(0, p, ranges, lidar.params.angles, max_range)
+    return ranges
 
 
-def test_max_range_beam_marks_no_obstacle():
-    g = _single_beam_grid()
-    g.integrate(0, np.array([0.025, 0.125, 0.0]), np.array([1.0]), np.array([0.0]), 1.0)
-    assert not np.any(g.ternary(0) == OCCUPIED)
-    assert np.all(g.ternary(0)[2, :21] == FREE)
+def test_inverse_sensor_model_in_a_corridor():
+    plan, lidar, grids = _corridor()
+    _scan(lidar, grids, [0.5, 0.25, 0.0])
+    t = grids.ternary(0)
+    xs, ys = plan.grid.cell_centres()
+    row = int(np.argmin(np.abs(ys - 0.25)))
+    inside = (xs > 0.05) & (xs < 1.95)
+    assert np.all(t[row, inside] == FREE)  # everything between the end walls is free
+    east = int(np.argmin(np.abs(xs - 2.0)))
+    assert OCCUPIED in t[row, east - 1 : east + 1]  # the end wall is an obstacle
+    assert np.all(t[row, xs > 2.1] == UNKNOWN)  # nothing is known behind it
+    assert np.all(t[ys > 0.6] == UNKNOWN) and np.all(t[ys < -0.1] == UNKNOWN)
+    lo = grids.logodds[0, row]
+    assert lo[inside].max() == pytest.approx(-0.4)  # one update per cell per scan
+    assert lo.max() == pytest.approx(0.85)
 
 
-def test_each_cell_updated_once_per_scan_and_clamped():
-    g = _single_beam_grid()
-    pose = np.array([0.025, 0.125, 0.0])
-    # three identical beams in one scan: one update each
-    g.integrate(0, pose, np.full(3, 1.0), np.zeros(3), 10.0)
-    assert g.logodds[0, 2, 5] == pytest.approx(-0.4)
+def test_max_range_beams_mark_no_obstacle():
+    plan, lidar, grids = _corridor()
+    _scan(lidar, grids, [0.5, 0.25, 0.0], max_range=1.0)  # the east wall is out of range
+    t = grids.ternary(0)
+    xs, ys = plan.grid.cell_centres()
+    row = int(np.argmin(np.abs(ys - 0.25)))
+    assert np.all(t[row, (xs > 1.3) & (xs < 1.45)] == FREE)
+    assert np.all(t[row, xs > 1.55] == UNKNOWN)
+    assert not np.any(t[:, xs > 1.55] == OCCUPIED)
+
+
+def test_log_odds_are_clamped():
+    _, lidar, grids = _corridor()
     for _ in range(50):
-        g.integrate(0, pose, np.array([1.0]), np.array([0.0]), 10.0)
-    assert g.logodds[0, 2, 5] == pytest.approx(-6.0)
-    assert g.logodds[0, 2, 20] == pytest.approx(6.0)
+        _scan(lidar, grids, [0.5, 0.25, 0.0])
+    assert grids.logodds.min() == pytest.approx(-6.0)
+    assert grids.logodds.max() == pytest.approx(6.0)
 
 
 def test_counts_match_published_map_in_a_room():
@@ -101,10 +114,11 @@ def test_counts_match_published_map_in_a_room():
 
 
 def test_clear_resets_one_grid_only():
-    spec = GridSpec(0.0, 0.0, 40, 5, 0.05)
-    g = OccupancyGrids(spec, 2, np.ones(spec.shape, bool))
+    plan, lidar, _ = _corridor()
+    g = OccupancyGrids(plan.grid, 2, plan.free_mask)
+    pose = np.array([0.5, 0.25, 0.0])
     for i in range(2):
-        g.integrate(i, np.array([0.025, 0.125, 0.0]), np.array([1.0]), np.array([0.0]), 10.0)
+        g.integrate(i, pose, lidar.exact(pose[None])[0], lidar.params.angles, 10.0)
     g.clear(np.array([0]))
     assert g.completeness()[0] == 0 and g.completeness()[1] > 0
     assert np.all(g.ternary(0) == UNKNOWN)

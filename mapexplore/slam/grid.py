@@ -15,11 +15,11 @@ Definitions used throughout the project:
   ``H = -sum_c [p log p + (1-p) log(1-p)]`` in nats, which for a ternary map is
   ``(number of unknown cells) * ln 2``.
 
-The inverse sensor model traces every beam through the grid (Amanatides-Woo traversal):
-cells before the end point get ``l_free``, the end cell of a beam that hit something gets
-``l_occ``. Each cell is updated at most once per scan, and hits take precedence over passes.
-Counts of known cells are kept incrementally, so completeness and entropy cost nothing per
-step.
+The inverse sensor model (see :func:`integrate_scan`): the end cell of a beam that hit
+something gets ``l_occ``; every other cell inside the polygon of the scan's end points (the
+region the beams swept) gets ``l_free``. Each cell is updated at most once per scan, and hits
+take precedence. Counts of known cells are kept incrementally, so completeness and entropy
+cost nothing per step.
 """
 
 from __future__ import annotations
@@ -73,7 +73,6 @@ def integrate_scan(
     pose: np.ndarray,
     ranges: np.ndarray,
     angles: np.ndarray,
-    start_dist: np.ndarray,
     max_range: float,
     origin_x: float,
     origin_y: float,
@@ -85,97 +84,88 @@ def integrate_scan(
 ) -> None:
     """Integrate one scan taken at ``pose`` into one grid (in place).
 
-    ``stamp`` holds, per cell, the id of the last scan that updated it (0: never, so a cell is
-    known iff its stamp is positive); ``scan_id`` must grow by one per call. ``counts`` is
-    ``[known cells, known cells in the free mask]`` and is kept up to date. Beam ``k`` marks
-    free space only beyond ``start_dist[k]`` metres (see :func:`beam_start_distances`).
+    Hits first: the cell holding each beam's end point gets ``l_occ`` (beams at
+    ``max_range`` hit nothing). Then free space: the scan's end points, in angular order,
+    form a polygon that is star-shaped around the robot; every cell whose centre lies
+    inside it, and that no hit claimed, gets ``l_free``. The polygon is filled by scanlines
+    (an edge table bucketed by row, even-odd spans), so each cell is visited once however
+    many beams cross it.
+
+    ``stamp`` holds, per cell, the id of the last scan that updated it (0: never, so a cell
+    is known iff its stamp is positive); ``scan_id`` must grow by one per call. ``counts``
+    is ``[known cells, known cells in the free mask]`` and is kept up to date.
     """
     h, w = logodds.shape
-    x0 = (pose[0] - origin_x) / res
-    y0 = (pose[1] - origin_y) / res
-    yaw = pose[2]
+    gx = (pose[0] - origin_x) / res
+    gy = (pose[1] - origin_y) / res
     n = ranges.shape[0]
+    vx = np.empty(n)
+    vy = np.empty(n)
+    for k in range(n):
+        a = pose[2] + angles[k]
+        vx[k] = gx + ranges[k] * math.cos(a) / res
+        vy[k] = gy + ranges[k] * math.sin(a) / res
     n_known = 0
     n_known_free = 0
-    for pass_hits in (True, False):
-        delta = l_occ if pass_hits else l_free
-        for k in range(n):
-            rng = ranges[k]
-            hit = rng < max_range
-            if pass_hits and not hit:
-                continue
-            a = yaw + angles[k]
-            dx = math.cos(a)
-            dy = math.sin(a)
-            x1 = x0 + rng * dx / res
-            y1 = y0 + rng * dy / res
-            c_end = int(math.floor(x1))
-            r_end = int(math.floor(y1))
-            if pass_hits:
-                c = c_end
-                r = r_end
-                steps = 0
-            else:
-                # Amanatides-Woo traversal from start_dist along the beam to the end cell.
-                d0 = start_dist[k]
-                if d0 >= rng:
-                    continue
-                xs = x0 + d0 * dx / res
-                ys = y0 + d0 * dy / res
-                c = int(math.floor(xs))
-                r = int(math.floor(ys))
-                step_c = 1 if dx > 0 else -1
-                step_r = 1 if dy > 0 else -1
-                t_dc = abs(1.0 / dx) if dx != 0.0 else 1e30
-                t_dr = abs(1.0 / dy) if dy != 0.0 else 1e30
-                t_mc = ((c + 1 - xs) if dx > 0 else (xs - c)) * t_dc
-                t_mr = ((r + 1 - ys) if dy > 0 else (ys - r)) * t_dr
-                steps = abs(c_end - c) + abs(r_end - r)
-                if hit:
-                    steps -= 1  # the end cell was updated by the hit pass
-            for i in range(steps + 1):
-                if r < 0 or r >= h or c < 0 or c >= w:
-                    break
-                if stamp[r, c] != scan_id:
-                    if stamp[r, c] == 0:
+    for k in range(n):
+        if ranges[k] < max_range:
+            c = int(math.floor(vx[k]))
+            r = int(math.floor(vy[k]))
+            if 0 <= r < h and 0 <= c < w and stamp[r, c] != scan_id:
+                if stamp[r, c] == 0:
+                    n_known += 1
+                    n_known_free += free_mask[r, c]
+                stamp[r, c] = scan_id
+                logodds[r, c] = min(logodds[r, c] + l_occ, clamp)
+    # Edge table: the rows (centres at r + 0.5) each polygon edge crosses, half-open in y.
+    first = np.zeros(h + 1, dtype=np.int64)
+    for k in range(n):
+        ya, yb = vy[k], vy[(k + 1) % n]
+        if ya == yb:
+            continue
+        r0 = max(int(math.ceil(min(ya, yb) - 0.5)), 0)
+        r1 = min(int(math.ceil(max(ya, yb) - 0.5)) - 1, h - 1)
+        for r in range(r0, r1 + 1):
+            first[r + 1] += 1
+    for r in range(h):
+        first[r + 1] += first[r]
+    xs = np.empty(first[h])
+    fill = first[:h].copy()
+    for k in range(n):
+        j = (k + 1) % n
+        ya, yb = vy[k], vy[j]
+        if ya == yb:
+            continue
+        r0 = max(int(math.ceil(min(ya, yb) - 0.5)), 0)
+        r1 = min(int(math.ceil(max(ya, yb) - 0.5)) - 1, h - 1)
+        slope = (vx[j] - vx[k]) / (yb - ya)
+        for r in range(r0, r1 + 1):
+            xs[fill[r]] = vx[k] + (r + 0.5 - ya) * slope
+            fill[r] += 1
+    for r in range(h):
+        lo, hi = first[r], first[r + 1]
+        for i in range(lo + 1, hi):  # insertion sort: a row has few crossings
+            x = xs[i]
+            j = i - 1
+            while j >= lo and xs[j] > x:
+                xs[j + 1] = xs[j]
+                j -= 1
+            xs[j + 1] = x
+        for i in range(lo, hi - 1, 2):
+            c0 = max(int(math.ceil(xs[i] - 0.5)), 0)
+            c1 = min(int(math.ceil(xs[i + 1] - 0.5)) - 1, w - 1)
+            row_stamp = stamp[r]
+            row_lo = logodds[r]
+            row_free = free_mask[r]
+            for c in range(c0, c1 + 1):
+                if row_stamp[c] != scan_id:
+                    if row_stamp[c] == 0:
                         n_known += 1
-                        if free_mask[r, c]:
-                            n_known_free += 1
-                    stamp[r, c] = scan_id
-                    v = logodds[r, c] + delta
-                    logodds[r, c] = min(max(v, -clamp), clamp)
-                if i == steps:
-                    break
-                if t_mc < t_mr:
-                    c += step_c
-                    t_mc += t_dc
-                else:
-                    r += step_r
-                    t_mr += t_dr
+                        n_known_free += row_free[c]
+                    row_stamp[c] = scan_id
+                    row_lo[c] = max(row_lo[c] + l_free, -clamp)
     counts[0] += n_known
     counts[1] += n_known_free
-
-
-def beam_start_distances(num_beams: int, resolution: float, coarsest: int = 16) -> np.ndarray:
-    """Where each beam starts marking free space, so that near the robot only some beams do.
-
-    Close to the robot many beams cross the same cells. Beams whose index is a multiple of
-    ``coarsest`` trace from the robot; a beam whose index has largest power-of-two divisor
-    ``s < coarsest`` traces only from the distance where beams ``2s`` apart are more than
-    ``0.9 * resolution`` apart. Two rays closer than a cell's width cannot both miss a cell
-    between them, so every cell crossed by the full fan is still crossed by a traced beam
-    (up to one-cell wedges beside corners that the next scan fills). On an apartment this
-    traces 2-4x fewer cells than every beam from the robot.
-    """
-    dtheta = 2 * math.pi / num_beams
-    out = np.zeros(num_beams)
-    for k in range(num_beams):
-        level = coarsest
-        if k:
-            level = min(k & -k, coarsest)
-        if level < coarsest:
-            out[k] = 0.9 * resolution / (2 * level * dtheta)
-    return out
 
 
 class OccupancyGrids:
@@ -201,16 +191,10 @@ class OccupancyGrids:
         self.stamp = np.zeros((n, *spec.shape), dtype=np.int32)  # last scan id; 0 = unknown
         self._scan_id = np.zeros(n, dtype=np.int64)
         self.counts = np.zeros((n, 2), dtype=np.int64)  # known cells, known free-mask cells
-        self._starts: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return self.logodds.shape[0]
-
-    def _start_dist(self, num_beams: int) -> np.ndarray:
-        if self._starts is None or len(self._starts) != num_beams:
-            self._starts = beam_start_distances(num_beams, self.spec.resolution)
-        return self._starts
 
     def clear(self, idx: np.ndarray) -> None:
         self.logodds[idx] = 0.0
@@ -232,7 +216,6 @@ class OccupancyGrids:
             np.ascontiguousarray(pose, dtype=np.float64),
             np.ascontiguousarray(ranges, dtype=np.float64),
             angles,
-            self._start_dist(len(angles)),
             max_range,
             spec.origin_x,
             spec.origin_y,
