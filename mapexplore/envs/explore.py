@@ -234,6 +234,4 @@ class ExploreEnv(EnvBase):
         }
         if reward is not None:
             out["reward"] = as_t(reward.reshape(*b, 1))
-        if self.device.type == "cpu":
-            return TensorDict(out, batch_size=self.batch_size)
         return TensorDict(out, batch_size=self.batch_size, device=self.device)

@@ -100,18 +100,29 @@ def _scan_one(
 
 
 @numba.njit(cache=True, nogil=True)
-def scan_batch(edges: np.ndarray, poses: np.ndarray, n: int) -> np.ndarray:
-    """Noise-free, unclipped ranges ``(N, n)`` for poses ``(N, 3)``; ``inf`` where nothing."""
+def scan_batch(
+    edges: np.ndarray, poses: np.ndarray, n: int, min_range: float, max_range: float
+) -> np.ndarray:
+    """Noise-free ranges ``(N, n)`` for poses ``(N, 3)``, clipped to ``[min_range, max_range]``
+    (beams that hit nothing read ``max_range``)."""
     out = np.empty((poses.shape[0], n))
+    step = TWO_PI / n
+    cos_k = np.empty(n)
+    sin_k = np.empty(n)
+    for k in range(n):
+        cos_k[k] = math.cos(k * step)
+        sin_k[k] = math.sin(k * step)
     dxs = np.empty(n)
     dys = np.empty(n)
-    step = TWO_PI / n
     for i in range(poses.shape[0]):
         yaw = poses[i, 2]
-        for k in range(n):
-            dxs[k] = math.cos(yaw + k * step)
-            dys[k] = math.sin(yaw + k * step)
+        c, s = math.cos(yaw), math.sin(yaw)
+        for k in range(n):  # rotate the beam fan instead of n cos/sin calls
+            dxs[k] = c * cos_k[k] - s * sin_k[k]
+            dys[k] = s * cos_k[k] + c * sin_k[k]
         _scan_one(edges, poses[i, 0], poses[i, 1], yaw, dxs, dys, out[i])
+        for k in range(n):
+            out[i, k] = min(max(out[i, k], min_range), max_range)
     return out
 
 
@@ -136,14 +147,15 @@ class Lidar:
     def exact(self, poses: np.ndarray) -> np.ndarray:
         """Noise-free ranges clipped to ``[min_range, max_range]``."""
         p = self.params
-        raw = scan_batch(self.edges, np.ascontiguousarray(poses, dtype=np.float64), p.num_beams)
-        return np.clip(raw, p.min_range, p.max_range)
+        poses = np.ascontiguousarray(poses, dtype=np.float64)
+        return scan_batch(self.edges, poses, p.num_beams, p.min_range, p.max_range)
 
     def scan(self, poses: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Ranges ``(N, num_beams)`` with Gaussian noise, clipped; beams that miss read max."""
         p = self.params
-        raw = scan_batch(self.edges, np.ascontiguousarray(poses, dtype=np.float64), p.num_beams)
+        ranges = self.exact(poses)
         if p.noise_std > 0:
-            hit = np.isfinite(raw)
-            raw = np.where(hit, raw + rng.normal(0.0, p.noise_std, raw.shape), raw)
-        return np.clip(raw, p.min_range, p.max_range)
+            hit = ranges < p.max_range
+            noisy = ranges + rng.normal(0.0, p.noise_std, ranges.shape)
+            ranges = np.where(hit, np.clip(noisy, p.min_range, p.max_range), ranges)
+        return ranges

@@ -124,6 +124,7 @@ class World:
         self.substeps = self.world.substeps
         self.dt = self.world.physics_dt
         self.controller = controller or ControllerParams()
+        self._low, self._high = self.robot.action_low, self.robot.action_high
         # per robot: wheel command v, ω and PID state (integral, previous error) per channel
         self._state = [[0.0] * 6 for _ in range(n)]
         self.contact = np.zeros(n, dtype=bool)
@@ -223,7 +224,7 @@ class World:
         against wind-up while a wall blocks the robot.
         """
         r, pid = self.robot, self.controller
-        target = np.clip(setpoints, r.action_low, r.action_high).tolist()
+        target = np.clip(setpoints, self._low, self._high).tolist()
         dt = self.dt
         kp, ki, kd, lim = pid.kp, pid.ki, pid.kd, pid.integral_limit
         dv_max, dw_max = r.max_linear_acc * dt, r.max_angular_acc * dt
@@ -236,6 +237,7 @@ class World:
             _cp.cpBodyGetAngularVelocity,
         )
         set_vel, set_w = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity
+        space_step, space = _cp.cpSpaceStep, self.space._space
         robots = [
             (b._body, c._body, st, tv, tw)
             for b, c, st, (tv, tw) in zip(
@@ -262,7 +264,9 @@ class World:
                 st[0], st[1] = v, w
                 set_vel(control, (v * c, v * s))
                 set_w(control, w)
-            self.space.step(dt)
+            # Space.step's Python wrapper only manages adds/removals queued during a step;
+            # nothing is added or removed here, so call the solver directly.
+            space_step(space, dt)
         self.contact = np.array(self._open, dtype=bool)
         self.contact[list(self._touching)] = True
         return self.contact

@@ -72,7 +72,8 @@ def integrate_scan(
     free_mask: np.ndarray,
     pose: np.ndarray,
     ranges: np.ndarray,
-    angles: np.ndarray,
+    beam_cos: np.ndarray,
+    beam_sin: np.ndarray,
     max_range: float,
     origin_x: float,
     origin_y: float,
@@ -101,10 +102,11 @@ def integrate_scan(
     n = ranges.shape[0]
     vx = np.empty(n)
     vy = np.empty(n)
-    for k in range(n):
-        a = pose[2] + angles[k]
-        vx[k] = gx + ranges[k] * math.cos(a) / res
-        vy[k] = gy + ranges[k] * math.sin(a) / res
+    cy, sy = math.cos(pose[2]) / res, math.sin(pose[2]) / res
+    for k in range(n):  # rotate the fixed beam fan (cos/sin of each beam's angle) by the heading
+        ca, sa = beam_cos[k], beam_sin[k]
+        vx[k] = gx + ranges[k] * (cy * ca - sy * sa)
+        vy[k] = gy + ranges[k] * (sy * ca + cy * sa)
     n_known = 0
     n_known_free = 0
     for k in range(n):
@@ -191,6 +193,7 @@ class OccupancyGrids:
         self.stamp = np.zeros((n, *spec.shape), dtype=np.int32)  # last scan id; 0 = unknown
         self._scan_id = np.zeros(n, dtype=np.int64)
         self.counts = np.zeros((n, 2), dtype=np.int64)  # known cells, known free-mask cells
+        self._fan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def n(self) -> int:
@@ -208,14 +211,17 @@ class OccupancyGrids:
         """Integrate one scan ``ranges`` taken at ``pose`` into grid ``i``."""
         self._scan_id[i] += 1
         spec, p = self.spec, self.params
+        if self._fan is None or self._fan[0] is not angles:
+            self._fan = (angles, np.cos(angles), np.sin(angles))
         integrate_scan(
             self.logodds[i],
             self.stamp[i],
             int(self._scan_id[i]),
             self.free_mask,
             np.ascontiguousarray(pose, dtype=np.float64),
-            np.ascontiguousarray(ranges, dtype=np.float64),
-            angles,
+            np.ascontiguousarray(ranges),
+            self._fan[1],
+            self._fan[2],
             max_range,
             spec.origin_x,
             spec.origin_y,
