@@ -55,7 +55,7 @@ def _corridor():
 def _scan(lidar, grids, pose, max_range=10.0):
     p = np.asarray(pose, float)
     ranges = np.minimum(lidar.exact(p[None])[0], max_range)
-    grids.integrate(0, p, ranges, lidar.params.angles, max_range)
+    grids.integrate(np.array([0]), p[None], ranges[None], lidar.params.angles, max_range)
     return ranges
 
 
@@ -118,7 +118,7 @@ def test_clear_resets_one_grid_only():
     g = OccupancyGrids(plan.grid, 2, plan.free_mask)
     pose = np.array([0.5, 0.25, 0.0])
     for i in range(2):
-        g.integrate(i, pose, lidar.exact(pose[None])[0], lidar.params.angles, 10.0)
+        g.integrate(np.array([i]), pose[None], lidar.exact(pose[None]), lidar.params.angles, 10.0)
     g.clear(np.array([0]))
     assert g.completeness()[0] == 0 and g.completeness()[1] > 0
     assert np.all(g.ternary(0) == UNKNOWN)

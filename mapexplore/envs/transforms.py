@@ -80,8 +80,13 @@ class MappingTransform(Transform):
     def _batch(self, td: TensorDictBase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n = self.mapper.n
         scan = td.get(SCAN).cpu().numpy().reshape(n, -1)  # float32 is fine for the kernel
-        return (scan, *(td.get(k).cpu().numpy().reshape(n, 3).astype(np.float64)
-                        for k in (ODOM_POSE, TRUE_POSE)))
+        return (
+            scan,
+            *(
+                td.get(k).cpu().numpy().reshape(n, 3).astype(np.float64)
+                for k in (ODOM_POSE, TRUE_POSE)
+            ),
+        )
 
     def _write(self, td: TensorDictBase) -> TensorDictBase:
         m = self.mapper

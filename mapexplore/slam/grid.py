@@ -170,6 +170,50 @@ def integrate_scan(
     counts[1] += n_known_free
 
 
+@numba.njit(cache=True, nogil=True)
+def integrate_scans(
+    logodds,
+    stamp,
+    scan_ids,
+    free_mask,
+    idx,
+    poses,
+    ranges,
+    beam_cos,
+    beam_sin,
+    max_range,
+    origin_x,
+    origin_y,
+    res,
+    l_occ,
+    l_free,
+    clamp,
+    counts,
+):  # pragma: no cover - compiled
+    """:func:`integrate_scan` for grids ``idx[j]`` with ``poses[j]`` and ``ranges[j]``."""
+    for j in range(idx.shape[0]):
+        i = idx[j]
+        scan_ids[i] += 1
+        integrate_scan(
+            logodds[i],
+            stamp[i],
+            scan_ids[i],
+            free_mask,
+            poses[j],
+            ranges[j],
+            beam_cos,
+            beam_sin,
+            max_range,
+            origin_x,
+            origin_y,
+            res,
+            l_occ,
+            l_free,
+            clamp,
+            counts[i],
+        )
+
+
 class OccupancyGrids:
     """``n`` log-odds grids on one :class:`GridSpec`, with incremental known-cell counts.
 
@@ -206,20 +250,28 @@ class OccupancyGrids:
         self.counts[idx] = 0
 
     def integrate(
-        self, i: int, pose: np.ndarray, ranges: np.ndarray, angles: np.ndarray, max_range: float
+        self,
+        idx: np.ndarray,
+        poses: np.ndarray,
+        ranges: np.ndarray,
+        angles: np.ndarray,
+        max_range: float,
     ) -> None:
-        """Integrate one scan ``ranges`` taken at ``pose`` into grid ``i``."""
-        self._scan_id[i] += 1
+        """Integrate scan ``ranges[j]`` taken at ``poses[j]`` into grid ``idx[j]``, for all j.
+
+        ``angles`` are the beam angles relative to the heading (one array for all scans).
+        """
         spec, p = self.spec, self.params
         if self._fan is None or self._fan[0] is not angles:
             self._fan = (angles, np.cos(angles), np.sin(angles))
-        integrate_scan(
-            self.logodds[i],
-            self.stamp[i],
-            int(self._scan_id[i]),
+        integrate_scans(
+            self.logodds,
+            self.stamp,
+            self._scan_id,
             self.free_mask,
-            np.ascontiguousarray(pose, dtype=np.float64),
-            np.ascontiguousarray(ranges),
+            np.ascontiguousarray(idx, dtype=np.int64),
+            np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3),
+            np.ascontiguousarray(ranges).reshape(len(idx), -1),
             self._fan[1],
             self._fan[2],
             max_range,
@@ -229,7 +281,7 @@ class OccupancyGrids:
             p.l_occ,
             p.l_free,
             p.l_clamp,
-            self.counts[i],
+            self.counts,
         )
 
     def completeness(self) -> np.ndarray:

@@ -40,6 +40,7 @@ class PoseMapper:
         self.grids = OccupancyGrids(plan.grid, n, plan.free_mask, grid)
         self.angles = self.lidar.angles
         self.pose = np.zeros((n, 3))
+        self._all = np.arange(n)
 
     @property
     def n(self) -> int:
@@ -54,16 +55,14 @@ class PoseMapper:
         """Forget the maps of robots ``idx`` and integrate their first scan (rows of ``idx``)."""
         self.grids.clear(idx)
         poses = self._pick(odom_poses, true_poses)
-        for j, i in enumerate(idx):
-            self.pose[i] = poses[j]
-            self.grids.integrate(int(i), poses[j], scans[j], self.angles, self.lidar.max_range)
+        self.pose[idx] = poses
+        self.grids.integrate(idx, poses, scans, self.angles, self.lidar.max_range)
 
     def update(self, scans: np.ndarray, odom_poses: np.ndarray, true_poses: np.ndarray) -> None:
         """Integrate one scan per robot."""
         poses = self._pick(odom_poses, true_poses)
         self.pose[:] = poses
-        for i in range(self.n):
-            self.grids.integrate(i, poses[i], scans[i], self.angles, self.lidar.max_range)
+        self.grids.integrate(self._all, poses, scans, self.angles, self.lidar.max_range)
 
     def completeness(self) -> np.ndarray:
         return self.grids.completeness()
