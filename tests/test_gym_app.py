@@ -116,3 +116,14 @@ def test_benchmark_prints_json_line():
     for key in ("steps_per_s_1", "robot_steps_per_s_16", "serial_robot_steps_per_s_16"):
         assert result[key] > 0
     assert set(result["us_per_robot_step"]) == {"physics", "lidar", "mapping"}
+
+
+def test_mp4(tmp_path, maze):
+    pytest.importorskip("imageio_ffmpeg")
+    t = np.full(maze.grid.shape, -1, np.int8)
+    frames = [render_frame(maze, t, np.array([1.0, 1.2, a])) for a in np.linspace(0, 3, 6)]
+    path = save_animation(frames, tmp_path / "a.mp4", fps=5)
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(path) as reader:
+        assert sum(1 for _ in reader) == 6
