@@ -3,9 +3,17 @@
 defaults:
   - env: default
   - slam: ground_truth
+  - reward: curiosity
   - _self_
 
 seed: 0
+episode:
+  max_steps: 1000              # T: truncation
+  completeness_threshold: 0.93 # C: success and termination
+  l_min: 0.2                   # crash threshold on the nearest lidar range (m)
+features:
+  parts: [lidar, pose, prev_action, completeness_remaining, steps_remaining]  # eq. 4.10
+  lidar_beams: 80
 rollout:
   steps: 300          # control steps (0.2 s each)
   gif: true           # write episode.gif

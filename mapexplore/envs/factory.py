@@ -65,3 +65,69 @@ def make_base_env(
         plan = load_floorplan(plan, seed=seed, robot_radius=sim.robot.radius)
     base = ExploreEnv(plan, num_envs=num_envs, sim=sim, start=start, seed=seed, device=device)
     return TransformedEnv(base, MappingTransform(mapper, emit_map=emit_map))
+
+
+#: Observation parts (thesis eq. 4.10) and the key each writes.
+OBSERVATION_PARTS = ("lidar", "pose", "prev_action", "completeness_remaining", "steps_remaining")
+
+
+def make_env(
+    cfg: Mapping[str, Any], *, seed: int = 0, num_envs: int | None = None, emit_map: bool = False
+) -> TransformedEnv:
+    """The fully transformed env of ``cfg`` (keys ``env``, ``slam``, ``reward``, ``episode``,
+    ``features``): simulator → mapping → episode rules → features → ``observation`` →
+    reward. Training and evaluation use the same env; exploration noise lives in the policy.
+    """
+    from hydra.utils import instantiate
+    from omegaconf import DictConfig, OmegaConf
+    from torchrl.envs import CatTensors, Compose, StepCounter
+
+    from mapexplore.envs import features as F
+
+    def plain(node):
+        return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
+    env_cfg, ep, feat = plain(cfg["env"]), plain(cfg["episode"]), plain(cfg["features"])
+    parts = list(feat.get("parts", OBSERVATION_PARTS))
+    unknown = [p for p in parts if p not in OBSERVATION_PARTS]
+    if unknown:
+        raise ConfigError(
+            f"features.parts: unknown part {unknown[0]!r}; allowed: {', '.join(OBSERVATION_PARTS)}"
+        )
+    threshold = float(ep.get("completeness_threshold", 0.93))
+    if not 0 < threshold <= 1:
+        raise ConfigError(f"episode.completeness_threshold must be in (0, 1], got {threshold}")
+    sim = make_sim_params(env_cfg)
+    try:
+        reward = instantiate(cfg["reward"])
+    except Exception as exc:  # Hydra wraps the real error; show the innermost message
+        cause = exc
+        while cause.__cause__ is not None:
+            cause = cause.__cause__
+        raise ConfigError(f"reward: {cause}") from exc
+    env = make_base_env(
+        env_cfg["floorplan"],
+        num_envs=num_envs if num_envs is not None else env_cfg.get("num_envs"),
+        sim=sim,
+        mapper=instantiate(cfg["slam"]),
+        start=env_cfg.get("start", "all"),
+        seed=seed,
+        emit_map=emit_map,
+    )
+    plan = env.base_env.plan
+    max_steps = int(ep.get("max_steps", 1000))
+    makers = {
+        "lidar": lambda: F.LidarDownsample(int(feat.get("lidar_beams", 80)), sim.lidar.max_range),
+        "pose": lambda: F.PoseFeature(plan),
+        "prev_action": lambda: F.PreviousAction(sim.robot.action_low, sim.robot.action_high),
+        "completeness_remaining": lambda: F.CompletenessRemaining(threshold),
+        "steps_remaining": lambda: F.StepsRemaining(max_steps),
+    }
+    env.append_transform(StepCounter(max_steps=max_steps))
+    env.append_transform(F.MapCompletion(threshold, float(ep.get("l_min", 0.2))))
+    feats = [makers[p]() for p in parts]
+    env.append_transform(
+        Compose(*feats, CatTensors([f.out_key for f in feats], "observation", del_keys=False))
+    )
+    env.append_transform(reward)
+    return env

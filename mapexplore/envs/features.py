@@ -1,0 +1,166 @@
+"""State features (thesis eq. 4.10) and episode rules as small TorchRL transforms.
+
+``s_t = [l_t (80 ranges), p_t (SLAM pose), a_{t-1}, C - c_t, T - t]``: each part is one
+transform writing one normalised key; :func:`observation_transforms` concatenates the chosen
+parts into ``observation``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+from mapexplore.envs.transforms import COMPLETENESS, SLAM_POSE
+from mapexplore.floorplan.model import FloorPlan
+
+LIDAR, POSE, PREV_ACTION, COMPLETENESS_LEFT, STEPS_LEFT = (
+    "lidar",
+    "pose",
+    "prev_action",
+    "completeness_remaining",
+    "steps_remaining",
+)
+
+
+class _Feature(Transform):
+    """A transform computing ``out_key`` from the next tensordict, at reset and step alike."""
+
+    size = 1
+
+    def __init__(self, out_key: str) -> None:
+        super().__init__(in_keys=[], out_keys=[out_key])
+        self.out_key = out_key
+
+    def compute(self, td: TensorDictBase, prev: TensorDictBase | None) -> torch.Tensor:
+        raise NotImplementedError
+
+    def _reset(self, tensordict, tensordict_reset):
+        tensordict_reset.set(self.out_key, self.compute(tensordict_reset, None))
+        return tensordict_reset
+
+    def _step(self, tensordict, next_tensordict):
+        next_tensordict.set(self.out_key, self.compute(next_tensordict, tensordict))
+        return next_tensordict
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        b = observation_spec.shape
+        observation_spec[self.out_key] = Unbounded((*b, self.size), dtype=torch.float32)
+        return observation_spec
+
+
+class LidarDownsample(_Feature):
+    """``num_beams`` evenly spaced beams of the full scan, divided by the max range (→ [0, 1]).
+
+    Args:
+        num_beams: Beams kept (thesis: 80 of 720).
+        max_range: Range that maps to 1.
+    """
+
+    def __init__(self, num_beams: int = 80, max_range: float = 10.0, in_key: str = "scan") -> None:
+        if num_beams < 1:
+            raise ValueError(f"features.lidar.num_beams must be >= 1, got {num_beams}")
+        super().__init__(LIDAR)
+        self.num_beams, self.max_range, self.in_key = num_beams, max_range, in_key
+        self.size = num_beams
+
+    def compute(self, td, prev):
+        scan = td.get(self.in_key)
+        idx = torch.linspace(0, scan.shape[-1], self.num_beams + 1)[:-1].long()
+        return scan[..., idx] / self.max_range
+
+
+class PoseFeature(_Feature):
+    """SLAM pose as ``[x, y]`` scaled to [-1, 1] over the plan's bounds and ``yaw / π``."""
+
+    size = 3
+
+    def __init__(self, plan: FloorPlan) -> None:
+        super().__init__(POSE)
+        xmin, ymin, xmax, ymax = plan.bounds
+        self.centre = torch.tensor([(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0])
+        self.half = torch.tensor([(xmax - xmin) / 2, (ymax - ymin) / 2, math.pi])
+
+    def compute(self, td, prev):
+        return (td.get(SLAM_POSE) - self.centre) / self.half
+
+
+class PreviousAction(_Feature):
+    """The action that led to this state, scaled to [-1, 1] by the action bounds; 0 at reset."""
+
+    size = 2
+
+    def __init__(self, low: np.ndarray, high: np.ndarray) -> None:
+        super().__init__(PREV_ACTION)
+        self.low = torch.as_tensor(low, dtype=torch.float32)
+        self.high = torch.as_tensor(high, dtype=torch.float32)
+
+    def compute(self, td, prev):
+        if prev is None:
+            return torch.zeros((*td.batch_size, 2))
+        a = prev.get("action")
+        return 2 * (a - self.low) / (self.high - self.low) - 1
+
+
+class CompletenessRemaining(_Feature):
+    """``C - c_t``: how much of the map is still missing before success."""
+
+    def __init__(self, threshold: float = 0.93) -> None:
+        super().__init__(COMPLETENESS_LEFT)
+        self.threshold = threshold
+
+    def compute(self, td, prev):
+        return self.threshold - td.get(COMPLETENESS)
+
+
+class StepsRemaining(_Feature):
+    """``(T - t) / T`` from TorchRL's ``step_count``."""
+
+    def __init__(self, max_steps: int = 1000) -> None:
+        super().__init__(STEPS_LEFT)
+        self.max_steps = max_steps
+
+    def compute(self, td, prev):
+        t = td.get("step_count").to(torch.float32)
+        return (self.max_steps - t) / self.max_steps
+
+
+class MapCompletion(Transform):
+    """Episode rule: terminate (success) when ``c_t >= C``; flag ``crash`` when a range is
+    within ``l_min``. Crashes are counted, not terminal (thesis §4.2)."""
+
+    def __init__(self, threshold: float = 0.93, l_min: float = 0.2) -> None:
+        if not 0 < threshold <= 1:
+            raise ValueError(f"episode.completeness_threshold must be in (0, 1], got {threshold}")
+        super().__init__(in_keys=[], out_keys=["crash", "success"])
+        self.threshold, self.l_min = threshold, l_min
+
+    def _flags(self, td: TensorDictBase) -> None:
+        success = td.get(COMPLETENESS) >= self.threshold
+        td.set("success", success)
+        td.set("crash", td.get("scan").min(dim=-1, keepdim=True).values <= self.l_min + 1e-6)
+        return success
+
+    def _reset(self, tensordict, tensordict_reset):
+        self._flags(tensordict_reset)
+        return tensordict_reset
+
+    def _step(self, tensordict, next_tensordict):
+        success = self._flags(next_tensordict)
+        term = next_tensordict.get("terminated") | success
+        next_tensordict.set("terminated", term)
+        done = next_tensordict.get("done") | term
+        if "truncated" in next_tensordict.keys():
+            done = done | next_tensordict.get("truncated")
+        next_tensordict.set("done", done)
+        return next_tensordict
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        b = observation_spec.shape
+        for key in ("crash", "success"):
+            observation_spec[key] = Bounded(0, 1, (*b, 1), dtype=torch.bool)
+        return observation_spec

@@ -1,0 +1,23 @@
+"""Reward terms (thesis §4.2) and their weighted, piecewise composition."""
+
+from mapexplore.rewards.terms import (
+    AreaGain,
+    Crashed,
+    Curiosity,
+    InformationGain,
+    MapCompleted,
+    RewardTerm,
+    TimePenalty,
+)
+from mapexplore.rewards.transform import Reward
+
+__all__ = [
+    "AreaGain",
+    "Crashed",
+    "Curiosity",
+    "InformationGain",
+    "MapCompleted",
+    "Reward",
+    "RewardTerm",
+    "TimePenalty",
+]

@@ -1,0 +1,99 @@
+"""The reward as a TorchRL transform: named, weighted terms composed as in thesis eq. 4.1."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+from mapexplore.rewards.terms import RewardTerm
+
+TERMS_KEY = "reward_terms"
+
+
+class Reward(Transform):
+    """Write ``reward`` from named terms, and each term's paid share under ``reward_terms``.
+
+    Terminal terms (map completed, crashed) follow thesis eq. 4.1 when ``exclusive``: a step
+    that completes the map pays only that term, otherwise a crashed step pays only the crash
+    penalty, and every other step pays the weighted sum of the dense terms. With
+    ``exclusive=False`` every term is paid every step.
+
+    Args:
+        terms: ``{name: RewardTerm}`` (built by Hydra from ``conf/reward/*.yaml``); each pays
+            ``term.weight`` times its value.
+        exclusive: Piecewise composition as in the thesis.
+
+    >>> from mapexplore.rewards import AreaGain, Crashed, MapCompleted
+    >>> r = Reward({"map_completed": MapCompleted(), "crashed": Crashed(), "area": AreaGain()})
+    >>> sorted(r.terms)
+    ['area', 'crashed', 'map_completed']
+    """
+
+    def __init__(self, terms: Mapping[str, RewardTerm], exclusive: bool = True) -> None:
+        super().__init__(in_keys=[], out_keys=["reward"])
+        terms = dict(terms)
+        bad = [k for k, t in terms.items() if not isinstance(t, RewardTerm)]
+        if bad:
+            raise ValueError(f"reward.terms.{bad[0]} is not a reward term (got {terms[bad[0]]!r})")
+        self.terms = terms
+        self.exclusive = exclusive
+
+    def _n(self, td: TensorDictBase) -> int:
+        return max(int(np.prod(td.batch_size)), 1)
+
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        n = self._n(tensordict_reset)
+        idx = np.arange(n)
+        if tensordict is not None and "_reset" in tensordict.keys():
+            idx = np.nonzero(tensordict.get("_reset").reshape(n).cpu().numpy())[0]
+        for term in self.terms.values():
+            term.reset(idx, tensordict_reset, n)
+        b = tensordict_reset.batch_size
+        zeros = {k: torch.zeros((*b, 1)) for k in self.terms}
+        tensordict_reset.set(TERMS_KEY, tensordict_reset.empty().update(zeros))
+        return tensordict_reset
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        n = self._n(next_tensordict)
+        paid = {
+            k: term.weight * term(tensordict, next_tensordict, n) for k, term in self.terms.items()
+        }
+        if self.exclusive:
+            terminal = [k for k, t in self.terms.items() if t.kind == "terminal"]
+            # priority in declaration order: map completed before crashed
+            taken = np.zeros(n, dtype=bool)
+            for k in terminal:
+                fired = self.terms[k].fired(next_tensordict, n) & ~taken
+                paid[k] = np.where(fired, paid[k], 0.0)
+                taken |= fired
+            for k, t in self.terms.items():
+                if t.kind == "dense":
+                    paid[k] = np.where(taken, 0.0, paid[k])
+        total = sum(paid.values()) if paid else np.zeros(n)
+        b, dev = next_tensordict.batch_size, next_tensordict.device
+        as_t = lambda v: torch.as_tensor(np.asarray(v, np.float32), device=dev).reshape(*b, 1)  # noqa: E731
+        next_tensordict.set("reward", as_t(total))
+        next_tensordict.set(
+            TERMS_KEY, next_tensordict.empty().update({k: as_t(v) for k, v in paid.items()})
+        )
+        return next_tensordict
+
+    def transform_reward_spec(self, reward_spec: Composite) -> Composite:
+        return reward_spec
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        b = observation_spec.shape
+        observation_spec[TERMS_KEY] = Composite(
+            {k: Unbounded((*b, 1), dtype=torch.float32) for k in self.terms}, shape=b
+        )
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError("Reward is stateful and only runs inside an environment")
