@@ -78,3 +78,25 @@ def test_reverse_only_when_allowed():
 def test_physics_dt_must_divide_control_period():
     with pytest.raises(ValueError, match="must divide"):
         World(room_plan(), world=WorldParams(control_period=0.2, physics_dt=0.03))
+
+
+def test_batched_body_io_matches_per_body_io():
+    # n >= BATCH_IO_MIN_ROBOTS reads and drives bodies with pymunk.batch; fewer, one by one.
+    from mapexplore.sim.world import BATCH_IO_MIN_ROBOTS
+
+    plan = room_plan(4.0, 3.0)
+    n = BATCH_IO_MIN_ROBOTS
+    starts = np.array([[1.0 + 0.5 * i, 1.5, 0.3 * i] for i in range(n)])
+    many = World(plan, n=n)
+    many.place(np.arange(n), starts)
+    singles = [World(plan, n=1) for _ in range(n)]
+    for i, w in enumerate(singles):
+        w.place(np.array([0]), starts[i : i + 1])
+    rng = np.random.default_rng(2)
+    for _ in range(150):
+        sp = np.column_stack([rng.uniform(0, 0.22, n), rng.uniform(-2.0, 2.0, n)])
+        c_many = many.step(sp)
+        c_one = [w.step(sp[i : i + 1])[0] for i, w in enumerate(singles)]
+        assert list(c_many) == c_one
+    one = np.vstack([w.poses() for w in singles])
+    np.testing.assert_allclose(many.poses(), one, atol=1e-9)

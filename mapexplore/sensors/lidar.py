@@ -92,26 +92,26 @@ def _scan_one(
         for kk in range(k0, k1 + 1):
             k = kk % n
             denom = dxs[k] * ey - dys[k] * ex
-            if denom >= 0.0:
-                continue
-            t = cross_ae / denom
-            if t < out[k]:
-                out[k] = t
+            # t = cross_ae / denom with both negative; t < out[k] <=> cross_ae > out[k] * denom,
+            # so the division is paid only for a nearer hit.
+            if denom < 0.0 and cross_ae > out[k] * denom:
+                out[k] = cross_ae / denom
 
 
 @numba.njit(cache=True, nogil=True)
 def scan_batch(
-    edges: np.ndarray, poses: np.ndarray, n: int, min_range: float, max_range: float
+    edges: np.ndarray,
+    poses: np.ndarray,
+    cos_k: np.ndarray,
+    sin_k: np.ndarray,
+    min_range: float,
+    max_range: float,
 ) -> np.ndarray:
     """Noise-free ranges ``(N, n)`` for poses ``(N, 3)``, clipped to ``[min_range, max_range]``
-    (beams that hit nothing read ``max_range``)."""
+    (beams that hit nothing read ``max_range``). ``cos_k``/``sin_k`` hold the cosine and sine
+    of each beam's angle relative to the heading."""
+    n = cos_k.shape[0]
     out = np.empty((poses.shape[0], n))
-    step = TWO_PI / n
-    cos_k = np.empty(n)
-    sin_k = np.empty(n)
-    for k in range(n):
-        cos_k[k] = math.cos(k * step)
-        sin_k[k] = math.sin(k * step)
     dxs = np.empty(n)
     dys = np.empty(n)
     for i in range(poses.shape[0]):
@@ -143,12 +143,13 @@ class Lidar:
     def __init__(self, edges: np.ndarray, params: LidarParams) -> None:
         self.edges = np.ascontiguousarray(edges, dtype=np.float64)
         self.params = params
+        self._cos, self._sin = np.cos(params.angles), np.sin(params.angles)
 
     def exact(self, poses: np.ndarray) -> np.ndarray:
         """Noise-free ranges clipped to ``[min_range, max_range]``."""
         p = self.params
         poses = np.ascontiguousarray(poses, dtype=np.float64)
-        return scan_batch(self.edges, poses, p.num_beams, p.min_range, p.max_range)
+        return scan_batch(self.edges, poses, self._cos, self._sin, p.min_range, p.max_range)
 
     def scan(self, poses: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Ranges ``(N, num_beams)`` with Gaussian noise, clipped; beams that miss read max."""

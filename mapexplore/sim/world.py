@@ -12,13 +12,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pymunk
+import pymunk.batch
 from pymunk._chipmunk import lib as _cp  # direct accessors: 3-4x cheaper than properties
 
 from mapexplore.floorplan.model import FloorPlan
 
 ROBOT_COLLISION_TYPE = 1
+#: From this many robots on, bodies are read and driven with pymunk.batch.
+BATCH_IO_MIN_ROBOTS = 4
+_READ_FIELDS = (
+    pymunk.batch.BodyFields.ANGLE
+    | pymunk.batch.BodyFields.VELOCITY
+    | pymunk.batch.BodyFields.ANGULAR_VELOCITY
+)
+_WRITE_FIELDS = pymunk.batch.BodyFields.VELOCITY | pymunk.batch.BodyFields.ANGULAR_VELOCITY
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,7 +136,7 @@ class World:
         self.controller = controller or ControllerParams()
         self._low, self._high = self.robot.action_low, self.robot.action_high
         # per robot: wheel command v, ω and PID state (integral, previous error) per channel
-        self._state = [[0.0] * 6 for _ in range(n)]
+        self._state = np.zeros((n, 6))
         self.contact = np.zeros(n, dtype=bool)
         self._touching: set[int] = set()
         self.space = pymunk.Space()
@@ -156,6 +166,7 @@ class World:
 
         self._open = [0] * n
         self.space.on_collision(ROBOT_COLLISION_TYPE, None, begin=begin, separate=separate)
+        self._native_order()
 
     def _robot_of(self, arbiter: pymunk.Arbiter) -> int:
         a, b = arbiter.shapes
@@ -206,67 +217,131 @@ class World:
             self.controls[i].velocity = (0.0, 0.0)
             self.controls[i].angular_velocity = 0.0
             self.space.reindex_shapes_for_body(b)
-            self._state[i] = [0.0] * 6
+            self._state[i] = 0.0
             self.contact[i] = False
 
-    @property
-    def command(self) -> np.ndarray:
-        """The wheel-level command ``(n, 2)`` after acceleration limits."""
-        return np.array([st[:2] for st in self._state])
-
-    # ------------------------------------------------------------------ dynamics
-    def step(self, setpoints: np.ndarray) -> np.ndarray:
-        """Advance one control period towards ``setpoints`` ``(n, 2)``; return contact flags.
-
-        At every substep each robot's PID turns the speed error (setpoint minus the body's
-        measured forward speed and turn rate) into an acceleration, which is clipped to the
-        robot's limits and integrated into the wheel command. The integral is clamped
-        against wind-up while a wall blocks the robot.
-        """
-        r, pid = self.robot, self.controller
-        target = np.clip(setpoints, self._low, self._high).tolist()
-        dt = self.dt
-        kp, ki, kd, lim = pid.kp, pid.ki, pid.kd, pid.integral_limit
-        dv_max, dw_max = r.max_linear_acc * dt, r.max_angular_acc * dt
-        v_lo, v_hi, w_hi = (-r.max_linear if r.allow_reverse else 0.0), r.max_linear, r.max_angular
-        self._touching.clear()
-        cos, sin = math.cos, math.sin
+    # ------------------------------------------------------------------ body I/O
+    # Two ways to read the bodies and drive the wheels, same data: one C call per body
+    # property (cheapest for a few robots), or pymunk.batch's one call for every body of the
+    # space (cheapest for many: ~6 µs a call whatever the count, against ~1 µs per robot).
+    def _measure_each(self) -> np.ndarray:
         get_angle, get_vel, get_w = (
             _cp.cpBodyGetAngle,
             _cp.cpBodyGetVelocity,
             _cp.cpBodyGetAngularVelocity,
         )
+        rows = []
+        for body in self._raw_bodies:
+            vel = get_vel(body)
+            rows.append((get_angle(body), vel.x, vel.y, get_w(body)))
+        return np.array(rows)
+
+    def _drive_each(self, wheels: np.ndarray) -> None:
         set_vel, set_w = _cp.cpBodySetVelocity, _cp.cpBodySetAngularVelocity
+        for control, (vx, vy, w) in zip(self._raw_controls, wheels.tolist(), strict=True):
+            set_vel(control, (vx, vy))
+            set_w(control, w)
+
+    def _measure_batch(self) -> np.ndarray:
+        buf = self._buf
+        buf.clear()
+        pymunk.batch.get_space_bodies(self.space, _READ_FIELDS, buf)
+        native = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 4)
+        self._native = native
+        return native[self._robot_rows]
+
+    def _drive_batch(self, meas: np.ndarray, wheels: np.ndarray) -> None:
+        out = self._native[:, 1:].copy()  # robots keep their own velocities
+        out[self._control_rows] = wheels
+        self._out.set_float_buf(out.tobytes())
+        pymunk.batch.set_space_bodies(self.space, _WRITE_FIELDS, self._out)
+
+    def _native_order(self) -> None:
+        """Rows of robots and control bodies in pymunk's native body order."""
+        self._raw_bodies = [b._body for b in self.bodies]
+        self._raw_controls = [c._body for c in self.controls]
+        self._buf, self._out = pymunk.batch.Buffer(), pymunk.batch.Buffer()
+        pymunk.batch.get_space_bodies(self.space, pymunk.batch.BodyFields.BODY_ID, self._buf)
+        ids = np.frombuffer(self._buf.int_buf(), dtype=np.int64).tolist()
+        row = {bid: i for i, bid in enumerate(ids)}
+        self._robot_rows = np.array([row[b.id] for b in self.bodies])
+        self._control_rows = np.array([row[c.id] for c in self.controls])
+
+    @property
+    def command(self) -> np.ndarray:
+        """The wheel-level command ``(n, 2)`` after acceleration limits."""
+        return self._state[:, :2].copy()
+
+    # ------------------------------------------------------------------ dynamics
+    def step(self, setpoints: np.ndarray) -> np.ndarray:
+        """Advance one control period towards ``setpoints`` ``(n, 2)``; return contact flags.
+
+        At every substep each robot's PID (:func:`_pid_substep`, compiled, all robots at
+        once) turns the speed error into an acceleration, clipped to the robot's limits and
+        integrated into the wheel command; pymunk's C accessors read the bodies and set the
+        wheels' control bodies.
+        """
+        r, pid = self.robot, self.controller
+        target = np.clip(setpoints, self._low, self._high)
+        dt = self.dt
+        v_lo = -r.max_linear if r.allow_reverse else 0.0
+        limits = np.array(
+            [
+                pid.kp,
+                pid.ki,
+                pid.kd,
+                pid.integral_limit,
+                r.max_linear_acc * dt,
+                r.max_angular_acc * dt,
+                v_lo,
+                r.max_linear,
+                r.max_angular,
+            ]
+        )
+        self._touching.clear()
         space_step, space = _cp.cpSpaceStep, self.space._space
-        robots = [
-            (b._body, c._body, st, tv, tw)
-            for b, c, st, (tv, tw) in zip(
-                self.bodies, self.controls, self._state, target, strict=True
-            )
-        ]
+        batched = self.n >= BATCH_IO_MIN_ROBOTS
         for _ in range(self.substeps):
-            for body, control, st, tv, tw in robots:
-                a = get_angle(body)
-                c, s = cos(a), sin(a)
-                vel = get_vel(body)
-                # PID on forward speed: st = [v, w, int_v, prev_v, int_w, prev_w]
-                e = tv - (vel.x * c + vel.y * s)
-                st[2] = min(max(st[2] + e * dt, -lim), lim)
-                acc = kp * e + ki * st[2] + kd * (e - st[3]) / dt
-                st[3] = e
-                v = min(max(st[0] + min(max(acc * dt, -dv_max), dv_max), v_lo), v_hi)
-                # PID on turn rate
-                e = tw - get_w(body)
-                st[4] = min(max(st[4] + e * dt, -lim), lim)
-                acc = kp * e + ki * st[4] + kd * (e - st[5]) / dt
-                st[5] = e
-                w = min(max(st[1] + min(max(acc * dt, -dw_max), dw_max), -w_hi), w_hi)
-                st[0], st[1] = v, w
-                set_vel(control, (v * c, v * s))
-                set_w(control, w)
+            meas = self._measure_batch() if batched else self._measure_each()
+            wheels = _pid_substep(self._state, meas, target, dt, limits)
+            if batched:
+                self._drive_batch(meas, wheels)
+            else:
+                self._drive_each(wheels)
             # Space.step's Python wrapper only manages adds/removals queued during a step;
             # nothing is added or removed here, so call the solver directly.
             space_step(space, dt)
         self.contact = np.array(self._open, dtype=bool)
         self.contact[list(self._touching)] = True
         return self.contact
+
+
+@numba.njit(cache=True, nogil=True)
+def _pid_substep(state, meas, target, dt, limits):  # pragma: no cover - compiled
+    """One controller substep for all robots; returns the wheel velocities ``(n, 3)``.
+
+    ``state`` rows are ``[v, w, int_v, prev_v, int_w, prev_w]`` (updated in place), ``meas``
+    rows ``[angle, vx, vy, ω]`` of each body, ``target`` rows the ``(v, ω)`` setpoints and
+    ``limits`` ``[kp, ki, kd, integral_limit, dv_max, dw_max, v_lo, v_hi, w_hi]``.
+    """
+    kp, ki, kd, lim, dv_max, dw_max, v_lo, v_hi, w_hi = limits
+    out = np.empty((state.shape[0], 3))
+    for i in range(state.shape[0]):
+        st = state[i]
+        c, s = math.cos(meas[i, 0]), math.sin(meas[i, 0])
+        # forward speed
+        e = target[i, 0] - (meas[i, 1] * c + meas[i, 2] * s)
+        st[2] = min(max(st[2] + e * dt, -lim), lim)
+        acc = kp * e + ki * st[2] + kd * (e - st[3]) / dt
+        st[3] = e
+        st[0] = min(max(st[0] + min(max(acc * dt, -dv_max), dv_max), v_lo), v_hi)
+        # turn rate
+        e = target[i, 1] - meas[i, 3]
+        st[4] = min(max(st[4] + e * dt, -lim), lim)
+        acc = kp * e + ki * st[4] + kd * (e - st[5]) / dt
+        st[5] = e
+        st[1] = min(max(st[1] + min(max(acc * dt, -dw_max), dw_max), -w_hi), w_hi)
+        out[i, 0] = st[0] * c
+        out[i, 1] = st[0] * s
+        out[i, 2] = st[1]
+    return out

@@ -92,8 +92,9 @@ def integrate_scan(
     (an edge table bucketed by row, even-odd spans), so each cell is visited once however
     many beams cross it.
 
-    ``stamp`` holds, per cell, the id of the last scan that updated it (0: never, so a cell
-    is known iff its stamp is positive); ``scan_id`` must grow by one per call. ``counts``
+    ``stamp`` is 0 for never-seen cells, else the id of the scan that first saw the cell or
+    last hit it (so a cell is known iff its stamp is positive, and this scan's hits are the
+    cells stamped ``scan_id``); ``scan_id`` must grow by one per call. ``counts``
     is ``[known cells, known cells in the free mask]`` and is kept up to date.
     """
     h, w = logodds.shape
@@ -119,6 +120,8 @@ def integrate_scan(
                     n_known_free += free_mask[r, c]
                 stamp[r, c] = scan_id
                 logodds[r, c] = min(logodds[r, c] + l_occ, clamp)
+    lf = np.float32(l_free)  # float32 arithmetic on the float32 grid
+    lo_min = np.float32(-clamp)
     # Edge table: the rows (centres at r + 0.5) each polygon edge crosses, half-open in y.
     first = np.zeros(h + 1, dtype=np.int64)
     for k in range(n):
@@ -160,12 +163,14 @@ def integrate_scan(
             row_lo = logodds[r]
             row_free = free_mask[r]
             for c in range(c0, c1 + 1):
-                if row_stamp[c] != scan_id:
-                    if row_stamp[c] == 0:
+                st = row_stamp[c]
+                if st != scan_id:  # not a hit of this scan
+                    if st == 0:  # first sight; known cells keep their stamp (fewer writes)
                         n_known += 1
                         n_known_free += row_free[c]
-                    row_stamp[c] = scan_id
-                    row_lo[c] = max(row_lo[c] + l_free, -clamp)
+                        row_stamp[c] = scan_id
+                    v = row_lo[c] + lf
+                    row_lo[c] = v if v > lo_min else lo_min
     counts[0] += n_known
     counts[1] += n_known_free
 
