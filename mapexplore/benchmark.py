@@ -4,7 +4,9 @@ Measured through the TorchRL env with the ground-truth mapping transform on ``ap
 720-beam lidar and random actions, driven by ``step_and_maybe_reset`` (what TorchRL's
 collectors call), pinned to one core with one torch thread.
 
-Keys: ``steps_per_s_1`` (one robot), ``robot_steps_per_s_16`` (a natively batched env of 16),
+Each figure is the best of ``--repeat`` timed runs (the ``timeit`` convention: the machine
+can only slow a run down); ``*_median`` keys give the median. Keys: ``steps_per_s_1`` (one
+robot), ``robot_steps_per_s_16`` (a natively batched env of 16),
 ``serial_robot_steps_per_s_16`` (16 single envs in a ``SerialEnv``, for comparison),
 ``base_steps_per_s_1`` (one robot without mapping) and ``us_per_robot_step`` for physics,
 lidar and mapping measured on their own.
@@ -78,7 +80,12 @@ def component_times(plan_name: str = "apartment", reps: int = 300) -> dict[str, 
     return {k: round(v / reps * 1e6, 1) for k, v in out.items()}
 
 
-def run(steps: int = 3000, plan: str = "apartment") -> dict:
+def _best(measure, repeat: int) -> tuple[float, float]:
+    runs = sorted(measure() for _ in range(max(repeat, 1)))
+    return round(runs[-1], 1), round(runs[len(runs) // 2], 1)
+
+
+def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     from torchrl.envs import SerialEnv
 
     from mapexplore.envs.explore import ExploreEnv
@@ -88,15 +95,21 @@ def run(steps: int = 3000, plan: str = "apartment") -> dict:
     _pin_one_core()
     fp = load_floorplan(plan)
     result = {"floorplan": plan, "num_beams": 720, "slam": "ground_truth"}
-    result["steps_per_s_1"] = round(steps_per_second(make_base_env(fp, seed=0), steps), 1)
+    single = make_base_env(fp, seed=0)
     batched = make_base_env(fp, num_envs=16, seed=0)
-    result["robot_steps_per_s_16"] = round(16 * steps_per_second(batched, max(steps // 16, 20)), 1)
     serial = SerialEnv(16, lambda: make_base_env(fp, seed=0))
-    result["serial_robot_steps_per_s_16"] = round(
-        16 * steps_per_second(serial, max(steps // 32, 10), warmup=5), 1
-    )
+    base = ExploreEnv(fp, seed=0)
+    figures = {
+        "steps_per_s_1": lambda: steps_per_second(single, steps),
+        "robot_steps_per_s_16": lambda: 16 * steps_per_second(batched, max(steps // 16, 20)),
+        "serial_robot_steps_per_s_16": lambda: (
+            16 * steps_per_second(serial, max(steps // 32, 10), warmup=5)
+        ),
+        "base_steps_per_s_1": lambda: steps_per_second(base, steps),
+    }
+    for key, measure in figures.items():
+        result[key], result[f"{key}_median"] = _best(measure, repeat)
     serial.close()
-    result["base_steps_per_s_1"] = round(steps_per_second(ExploreEnv(fp, seed=0), steps), 1)
     result["us_per_robot_step"] = component_times(plan)
     result["machine"] = f"{platform.machine()} {platform.processor() or ''}".strip()
     result["torch"] = torch.__version__
@@ -111,8 +124,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--steps", type=int, default=3000, help="steps for the 1-robot figure")
     parser.add_argument("--floorplan", default="apartment")
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs per figure")
     args = parser.parse_args(argv)
-    print(json.dumps(run(args.steps, args.floorplan)))
+    print(json.dumps(run(args.steps, args.floorplan, args.repeat)))
 
 
 if __name__ == "__main__":

@@ -106,7 +106,7 @@ def test_main_job_bad_key_is_a_clear_error(tmp_path):
 
 def test_benchmark_prints_json_line():
     proc = subprocess.run(
-        [sys.executable, "-m", "mapexplore.benchmark", "--steps", "60"],
+        [sys.executable, "-m", "mapexplore.benchmark", "--steps", "60", "--repeat", "1"],
         capture_output=True,
         text=True,
         timeout=600,

@@ -35,24 +35,24 @@ def test_exact_ranges_in_hand_built_room():
     plan = room()  # inner faces at x = 0.05, 3.95 and y = 0.05, 2.95
     lidar = Lidar(plan.wall_edges, LidarParams(num_beams=720))
     r = lidar.exact(np.array([[1.0, 1.0, 0.0]]))[0]
-    assert r[0] == pytest.approx(2.95, abs=1e-9)  # east
-    assert r[180] == pytest.approx(1.95, abs=1e-9)  # north
-    assert r[360] == pytest.approx(0.95, abs=1e-9)  # west
-    assert r[540] == pytest.approx(0.95, abs=1e-9)  # south
-    assert r[90] == pytest.approx(1.95 / math.sin(math.pi / 4), abs=1e-9)  # 45°, north wall
+    assert r[0] == pytest.approx(2.95, abs=1e-6, rel=0)  # east
+    assert r[180] == pytest.approx(1.95, abs=1e-6, rel=0)  # north
+    assert r[360] == pytest.approx(0.95, abs=1e-6, rel=0)  # west
+    assert r[540] == pytest.approx(0.95, abs=1e-6, rel=0)  # south
+    assert r[90] == pytest.approx(1.95 / math.sin(math.pi / 4), abs=1e-6, rel=0)  # 45°, north wall
     # heading rotates the scan: facing north, beam 0 reads the north wall
     r2 = lidar.exact(np.array([[1.0, 1.0, math.pi / 2]]))[0]
-    assert r2[0] == pytest.approx(1.95, abs=1e-9)
-    assert r2[180] == pytest.approx(0.95, abs=1e-9)  # now west
+    assert r2[0] == pytest.approx(1.95, abs=1e-6, rel=0)
+    assert r2[180] == pytest.approx(0.95, abs=1e-6, rel=0)  # now west
 
 
 def test_interior_obstacle_and_corner_beams():
     plan = room(extra=[[2.0, 0.0, 2.0, 2.0]])  # a partition, faces at x = 1.95 / 2.05
     lidar = Lidar(plan.wall_edges, LidarParams(num_beams=8))
     r = lidar.exact(np.array([[1.0, 1.0, 0.0]]))[0]
-    assert r[0] == pytest.approx(0.95, abs=1e-9)
+    assert r[0] == pytest.approx(0.95, abs=1e-6, rel=0)
     # 45° (ray y = x) meets the partition's face at (1.95, 1.95), below its capped top
-    assert r[1] == pytest.approx(math.hypot(0.95, 0.95), abs=1e-9)
+    assert r[1] == pytest.approx(math.hypot(0.95, 0.95), abs=1e-6, rel=0)
 
 
 def test_matches_brute_force_everywhere(apartment):
@@ -65,7 +65,7 @@ def test_matches_brute_force_everywhere(apartment):
         pose = np.array([xs[c] + rng.uniform(-0.02, 0.02), ys[r], rng.uniform(-np.pi, np.pi)])
         fast = lidar.exact(pose[None])[0]
         ref = np.clip(brute_force(apartment.wall_edges, pose, 720), 0.2, 100.0)
-        np.testing.assert_allclose(fast, ref, atol=1e-9)
+        np.testing.assert_allclose(fast, ref, atol=1e-6, rtol=0)  # float32 output
 
 
 def test_range_limits():

@@ -107,11 +107,12 @@ def scan_batch(
     min_range: float,
     max_range: float,
 ) -> np.ndarray:
-    """Noise-free ranges ``(N, n)`` for poses ``(N, 3)``, clipped to ``[min_range, max_range]``
-    (beams that hit nothing read ``max_range``). ``cos_k``/``sin_k`` hold the cosine and sine
-    of each beam's angle relative to the heading."""
+    """Noise-free float32 ranges ``(N, n)`` for poses ``(N, 3)``, clipped to
+    ``[min_range, max_range]`` (beams that hit nothing read ``max_range``). ``cos_k`` and
+    ``sin_k`` hold the cosine and sine of each beam's angle relative to the heading."""
     n = cos_k.shape[0]
-    out = np.empty((poses.shape[0], n))
+    out = np.empty((poses.shape[0], n), dtype=np.float32)
+    hit = np.empty(n)
     dxs = np.empty(n)
     dys = np.empty(n)
     for i in range(poses.shape[0]):
@@ -120,9 +121,9 @@ def scan_batch(
         for k in range(n):  # rotate the beam fan instead of n cos/sin calls
             dxs[k] = c * cos_k[k] - s * sin_k[k]
             dys[k] = s * cos_k[k] + c * sin_k[k]
-        _scan_one(edges, poses[i, 0], poses[i, 1], yaw, dxs, dys, out[i])
+        _scan_one(edges, poses[i, 0], poses[i, 1], yaw, dxs, dys, hit)
         for k in range(n):
-            out[i, k] = min(max(out[i, k], min_range), max_range)
+            out[i, k] = min(max(hit[k], min_range), max_range)
     return out
 
 
@@ -157,6 +158,6 @@ class Lidar:
         ranges = self.exact(poses)
         if p.noise_std > 0:
             hit = ranges < p.max_range
-            noisy = ranges + rng.normal(0.0, p.noise_std, ranges.shape)
+            noisy = ranges + rng.normal(0.0, p.noise_std, ranges.shape).astype(np.float32)
             ranges = np.where(hit, np.clip(noisy, p.min_range, p.max_range), ranges)
         return ranges

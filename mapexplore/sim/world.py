@@ -29,6 +29,7 @@ _READ_FIELDS = (
     | pymunk.batch.BodyFields.ANGULAR_VELOCITY
 )
 _WRITE_FIELDS = pymunk.batch.BodyFields.VELOCITY | pymunk.batch.BodyFields.ANGULAR_VELOCITY
+_POSE_FIELDS = pymunk.batch.BodyFields.ANGLE | pymunk.batch.BodyFields.POSITION
 
 
 @dataclass(frozen=True, slots=True)
@@ -199,11 +200,18 @@ class World:
     # ------------------------------------------------------------------ state
     def poses(self) -> np.ndarray:
         """True poses ``(n, 3)``: x, y in metres and yaw wrapped to ``[-pi, pi)``."""
-        out = np.empty((self.n, 3))
-        for i, b in enumerate(self.bodies):
-            x, y = b.position
-            a = b.angle
-            out[i] = (x, y, (a + math.pi) % (2 * math.pi) - math.pi)
+        if self.n >= BATCH_IO_MIN_ROBOTS:
+            buf = self._buf
+            buf.clear()
+            pymunk.batch.get_space_bodies(self.space, _POSE_FIELDS, buf)
+            native = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, 3)
+            out = native[self._robot_rows][:, [1, 2, 0]]  # angle, x, y -> x, y, angle
+        else:
+            out = np.empty((self.n, 3))
+            for i, b in enumerate(self.bodies):
+                out[i, :2] = b.position
+                out[i, 2] = b.angle
+        out[:, 2] = (out[:, 2] + math.pi) % (2 * math.pi) - math.pi
         return out
 
     def place(self, idx: np.ndarray, poses: np.ndarray) -> None:

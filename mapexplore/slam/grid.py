@@ -104,17 +104,18 @@ def integrate_scan(
     vx = np.empty(n)
     vy = np.empty(n)
     cy, sy = math.cos(pose[2]) / res, math.sin(pose[2]) / res
-    for k in range(n):  # rotate the fixed beam fan (cos/sin of each beam's angle) by the heading
-        ca, sa = beam_cos[k], beam_sin[k]
-        vx[k] = gx + ranges[k] * (cy * ca - sy * sa)
-        vy[k] = gy + ranges[k] * (sy * ca + cy * sa)
     n_known = 0
     n_known_free = 0
-    for k in range(n):
-        if ranges[k] < max_range:
-            c = int(math.floor(vx[k]))
-            r = int(math.floor(vy[k]))
-            if 0 <= r < h and 0 <= c < w and stamp[r, c] != scan_id:
+    for k in range(n):  # rotate the fixed beam fan (cos/sin of each beam's angle) by the heading
+        ca, sa = beam_cos[k], beam_sin[k]
+        x = gx + ranges[k] * (cy * ca - sy * sa)
+        y = gy + ranges[k] * (sy * ca + cy * sa)
+        vx[k] = x
+        vy[k] = y
+        if ranges[k] < max_range and 0.0 <= x < w and 0.0 <= y < h:
+            c = int(x)  # x >= 0: truncation is floor
+            r = int(y)
+            if stamp[r, c] != scan_id:
                 if stamp[r, c] == 0:
                     n_known += 1
                     n_known_free += free_mask[r, c]
@@ -124,12 +125,16 @@ def integrate_scan(
     lo_min = np.float32(-clamp)
     # Edge table: the rows (centres at r + 0.5) each polygon edge crosses, half-open in y.
     first = np.zeros(h + 1, dtype=np.int64)
+    row0 = np.empty(n, dtype=np.int64)
+    row1 = np.empty(n, dtype=np.int64)
     for k in range(n):
-        ya, yb = vy[k], vy[(k + 1) % n]
-        if ya == yb:
-            continue
-        r0 = max(int(math.ceil(min(ya, yb) - 0.5)), 0)
-        r1 = min(int(math.ceil(max(ya, yb) - 0.5)) - 1, h - 1)
+        ya = vy[k]
+        yb = vy[k + 1] if k + 1 < n else vy[0]
+        lo_y, hi_y = (ya, yb) if ya < yb else (yb, ya)
+        r0 = max(int(math.ceil(lo_y - 0.5)), 0)
+        r1 = min(int(math.ceil(hi_y - 0.5)) - 1, h - 1)
+        row0[k] = r0
+        row1[k] = r1
         for r in range(r0, r1 + 1):
             first[r + 1] += 1
     for r in range(h):
@@ -137,13 +142,12 @@ def integrate_scan(
     xs = np.empty(first[h])
     fill = first[:h].copy()
     for k in range(n):
-        j = (k + 1) % n
-        ya, yb = vy[k], vy[j]
-        if ya == yb:
+        r0, r1 = row0[k], row1[k]
+        if r1 < r0:
             continue
-        r0 = max(int(math.ceil(min(ya, yb) - 0.5)), 0)
-        r1 = min(int(math.ceil(max(ya, yb) - 0.5)) - 1, h - 1)
-        slope = (vx[j] - vx[k]) / (yb - ya)
+        j = k + 1 if k + 1 < n else 0
+        ya = vy[k]
+        slope = (vx[j] - vx[k]) / (vy[j] - ya)
         for r in range(r0, r1 + 1):
             xs[fill[r]] = vx[k] + (r + 0.5 - ya) * slope
             fill[r] += 1
