@@ -14,6 +14,8 @@ episode:
 features:
   parts: [lidar, pose, prev_action, completeness_remaining, steps_remaining]  # eq. 4.10
   lidar_beams: 80
+  local_map_size: 0            # > 0: also a local map crop (cells) around the pose, for CNNs
+  local_map_stride: 2
 rollout:
   steps: 300          # control steps (0.2 s each)
   gif: true           # write episode.gif

@@ -104,3 +104,17 @@ def test_sim_params_reject_unknown_key():
         make_sim_params({"robot": {"radus": 0.1}})
     with pytest.raises(ConfigError, match=r"bad value in env\.lidar.*min_range < max_range"):
         make_sim_params({"lidar": {"min_range": 20.0}})
+
+
+def test_local_map_crop(maze):
+    from mapexplore.envs.transforms import LOCAL_MAP
+
+    env = make_base_env(maze, start="entrance", local_map_size=40, local_map_stride=2, num_envs=2)
+    check_env_specs(env, seed=0)
+    crop = env.reset()[LOCAL_MAP]
+    assert crop.shape == (2, 20, 20)
+    assert crop.min() >= 0 and crop.max() <= 1
+    # centred on the robot in the start room: the centre is known free space
+    assert crop[0, 9:11, 9:11].max() == 0.0
+    with pytest.raises(ValueError, match="multiple of local_map_stride"):
+        make_base_env(maze, local_map_size=41, local_map_stride=2)

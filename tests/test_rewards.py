@@ -102,6 +102,13 @@ def test_time_penalty_every_step():
     assert torch.allclose(rows["reward_terms", "time"], torch.full((10, 1), -0.05))
 
 
+def test_term_added_by_name_from_the_command_line():
+    env = make_env(cfg("reward=curiosity", "+reward.terms.time_penalty.weight=0.01"))
+    _, rows = _drive(env, 5, action=(0.0, 1.0))
+    assert torch.allclose(rows["reward_terms", "time_penalty"], torch.full((5, 1), -0.01))
+    assert {"curiosity", "map_completed", "crashed"} <= set(rows["reward_terms"].keys())
+
+
 def test_terminal_bonus_fires_once_and_ends_episode():
     c = cfg("reward=oracle", "env.start=centre", "episode.completeness_threshold=0.385")
     first, rows = _drive(make_env(c), 400)
@@ -146,3 +153,40 @@ def test_bad_configs_name_the_key():
         make_env(cfg("features.parts=[lidar,sonar]"))
     with pytest.raises(ConfigError, match=r"reward: .*NoSuchTerm"):
         make_env(cfg("+reward.terms.bogus._target_=mapexplore.rewards.NoSuchTerm"))
+    with pytest.raises(
+        ConfigError,
+        match=r"unknown reward term reward\.terms\.bogus; known "
+        r"terms: map_completed, crashed, area_gain",
+    ):
+        make_env(cfg("+reward.terms.bogus.weight=1"))
+    with pytest.raises(ConfigError, match=r"reward\.terms\.time_penalty: .*unexpected keyword"):
+        make_env(cfg("+reward.terms.time_penalty.wieght=1"))
+
+
+def test_episode_metrics_add_up():
+    env = make_env(cfg("reward=oracle", "env.start=entrance", "episode.max_steps=30"))
+    first, rows = _drive(env, 40, action=(0.22, 0.3))
+    assert len(rows) == 30 and rows["truncated"][-1].all()  # T = 30 truncates
+    ep = rows["episode"][-1]
+    assert ep["actions"].item() == 30
+    assert ep["reward"].item() == pytest.approx(rows["reward"].sum().item(), abs=1e-4)
+    for term in ("area_gain", "crashed", "map_completed"):
+        paid = rows["reward_terms", term].sum().item()
+        assert ep[f"reward_{term}"].item() == pytest.approx(paid, abs=1e-4)
+    assert ep["crash_steps"].item() == rows["crash"].sum().item()
+    poses = torch.cat([first["true_pose"][None], rows["true_pose"]])[:, :2]
+    length = (poses[1:] - poses[:-1]).norm(dim=-1).sum().item()
+    assert ep["trajectory_length_m"].item() == pytest.approx(length, rel=1e-4)
+    assert ep["map_completeness"].item() == rows["map_completeness"][-1].item()
+
+
+def test_train_and_eval_envs_match():
+    from mapexplore.envs.factory import make_envs
+
+    train, evaluate = make_envs(cfg("reward=infogain", "env.num_envs=2"), seed=1)
+    assert train.batch_size == (2,) and evaluate.batch_size == ()
+    assert [type(t) for t in train.transform] == [type(t) for t in evaluate.transform]
+    assert (
+        train.observation_spec["observation"].shape[-1]
+        == (evaluate.observation_spec["observation"].shape[-1])
+    )

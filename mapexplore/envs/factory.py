@@ -56,6 +56,8 @@ def make_base_env(
     start: str | list[str] = "all",
     seed: int = 0,
     emit_map: bool = False,
+    local_map_size: int = 0,
+    local_map_stride: int = 1,
     device: str = "cpu",
 ) -> TransformedEnv:
     """The simulator with its mapping transform: raw sensors plus SLAM pose, completeness and
@@ -64,7 +66,8 @@ def make_base_env(
     if isinstance(plan, str):
         plan = load_floorplan(plan, seed=seed, robot_radius=sim.robot.radius)
     base = ExploreEnv(plan, num_envs=num_envs, sim=sim, start=start, seed=seed, device=device)
-    return TransformedEnv(base, MappingTransform(mapper, emit_map=emit_map))
+    mapping = MappingTransform(mapper, emit_map, local_map_size, local_map_stride)
+    return TransformedEnv(base, mapping)
 
 
 #: Observation parts (thesis eq. 4.10) and the key each writes.
@@ -78,6 +81,7 @@ def make_env(
     ``features``): simulator → mapping → episode rules → features → ``observation`` →
     reward. Training and evaluation use the same env; exploration noise lives in the policy.
     """
+    from hydra.errors import InstantiationException
     from hydra.utils import instantiate
     from omegaconf import DictConfig, OmegaConf
     from torchrl.envs import CatTensors, Compose, StepCounter
@@ -100,9 +104,9 @@ def make_env(
     sim = make_sim_params(env_cfg)
     try:
         reward = instantiate(cfg["reward"])
-    except Exception as exc:  # Hydra wraps the real error; show the innermost message
+    except Exception as exc:  # Hydra wraps the real error; show the one it wraps
         cause = exc
-        while cause.__cause__ is not None:
+        while isinstance(cause, InstantiationException) and cause.__cause__ is not None:
             cause = cause.__cause__
         raise ConfigError(f"reward: {cause}") from exc
     env = make_base_env(
@@ -130,4 +134,16 @@ def make_env(
         Compose(*feats, CatTensors([f.out_key for f in feats], "observation", del_keys=False))
     )
     env.append_transform(reward)
+    env.append_transform(F.EpisodeMetrics(list(reward.terms)))
     return env
+
+
+def make_envs(cfg: Mapping[str, Any], *, seed: int = 0) -> tuple[TransformedEnv, TransformedEnv]:
+    """A training env and a matching evaluation env: the same transforms and plan, an
+    independent seed (``seed + 10_000``), one robot. Exploration noise belongs to the policy,
+    so the evaluation env needs nothing switched off."""
+    from omegaconf import OmegaConf
+
+    train = make_env(cfg, seed=seed)
+    single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
+    return train, make_env(single, seed=seed + 10_000)

@@ -164,3 +164,84 @@ class MapCompletion(Transform):
         for key in ("crash", "success"):
             observation_spec[key] = Bounded(0, 1, (*b, 1), dtype=torch.bool)
         return observation_spec
+
+
+class EpisodeMetrics(Transform):
+    """Running episode totals under ``episode``: the columns every thesis table is built from.
+
+    Read them on the step where ``done`` is set: ``map_completeness`` (final), ``success``,
+    ``reward`` and ``reward_<term>`` (sums of what each term paid), ``crash_steps``,
+    ``trajectory_length_m`` (true pose) and ``actions``. They restart at every reset.
+
+    Args:
+        term_names: Names of the reward terms (``Reward.terms``).
+    """
+
+    FIELDS = (
+        "map_completeness",
+        "success",
+        "reward",
+        "crash_steps",
+        "trajectory_length_m",
+        "actions",
+    )
+
+    def __init__(self, term_names: list[str]) -> None:
+        super().__init__(in_keys=[], out_keys=["episode"])
+        self.term_names = list(term_names)
+        self._totals: np.ndarray | None = None  # (n, 4 + terms): reward, crash, length, actions
+
+    def _columns(self) -> list[str]:
+        return [
+            "reward",
+            "crash_steps",
+            "trajectory_length_m",
+            "actions",
+            *(f"reward_{t}" for t in self.term_names),
+        ]
+
+    def _write(self, td: TensorDictBase) -> TensorDictBase:
+        b = td.batch_size
+        n = max(int(np.prod(b)), 1)
+        values = {
+            k: torch.as_tensor(self._totals[:, j], dtype=torch.float32).reshape(*b, 1)
+            for j, k in enumerate(self._columns())
+        }
+        values["map_completeness"] = td.get(COMPLETENESS).clone()
+        values["success"] = td.get("success").clone()
+        values["actions"] = values["actions"].reshape(n).to(torch.int64).reshape(*b, 1)
+        td.set("episode", td.empty().update(values))
+        return td
+
+    def _reset(self, tensordict, tensordict_reset):
+        n = max(int(np.prod(tensordict_reset.batch_size)), 1)
+        if self._totals is None or len(self._totals) != n:
+            self._totals = np.zeros((n, len(self._columns())))
+        idx = np.arange(n)
+        if tensordict is not None and "_reset" in tensordict.keys():
+            idx = np.nonzero(tensordict.get("_reset").reshape(n).cpu().numpy())[0]
+        self._totals[idx] = 0.0
+        return self._write(tensordict_reset)
+
+    def _step(self, tensordict, next_tensordict):
+        n = len(self._totals)
+        get = lambda td, k: td.get(k).detach().cpu().numpy().reshape(n, -1)  # noqa: E731
+        step = np.zeros_like(self._totals)
+        step[:, 0] = get(next_tensordict, "reward")[:, 0]
+        step[:, 1] = get(next_tensordict, "crash")[:, 0]
+        moved = get(next_tensordict, "true_pose")[:, :2] - get(tensordict, "true_pose")[:, :2]
+        step[:, 2] = np.hypot(moved[:, 0], moved[:, 1])
+        step[:, 3] = 1.0
+        for j, t in enumerate(self.term_names):
+            step[:, 4 + j] = get(next_tensordict, ("reward_terms", t))[:, 0]
+        self._totals += step
+        return self._write(next_tensordict)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        b = observation_spec.shape
+        spec = {k: Unbounded((*b, 1), dtype=torch.float32) for k in self._columns()}
+        spec["actions"] = Unbounded((*b, 1), dtype=torch.int64)
+        spec["map_completeness"] = Bounded(0.0, 1.0, (*b, 1), dtype=torch.float32)
+        spec["success"] = Bounded(0, 1, (*b, 1), dtype=torch.bool)
+        observation_spec["episode"] = Composite(spec, shape=b)
+        return observation_spec

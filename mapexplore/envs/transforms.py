@@ -20,11 +20,12 @@ from mapexplore.envs.explore import ODOM_POSE, SCAN, TRUE_POSE
 from mapexplore.floorplan.model import FloorPlan
 from mapexplore.sensors.lidar import LidarParams
 
-SLAM_POSE, COMPLETENESS, ENTROPY, SLAM_MAP = (
+SLAM_POSE, COMPLETENESS, ENTROPY, SLAM_MAP, LOCAL_MAP = (
     "slam_pose",
     "map_completeness",
     "map_entropy",
     "slam_map",
+    "local_map",
 )
 
 MapperFactory = Callable[..., object]
@@ -39,21 +40,59 @@ class MappingTransform(Transform):
             Hydra ``_partial_`` of ``conf/slam/*.yaml`` is such a factory).
         emit_map: Also write the published ternary map (int8, ``-1``/``0``/``100``) as
             ``slam_map`` of shape ``(*batch, H, W)``.
+        local_map_size: If positive, also write ``local_map``: the published map's
+            probabilities (eq. 2.23: unknown 0.5, free 0, occupied 1) in a square of this many
+            cells centred on the pose estimate, axis-aligned, outside the grid unknown.
+        local_map_stride: Average blocks of this many cells (a 64-cell window with stride 2
+            is a 32 x 32 input for a CNN); must divide ``local_map_size``.
 
     The mapper is built lazily from the parent env (its floor plan, batch and lidar), so the
     transform can be declared before it is attached.
     """
 
-    def __init__(self, mapper_factory: MapperFactory, emit_map: bool = False) -> None:
-        super().__init__(in_keys=[SCAN, ODOM_POSE, TRUE_POSE], out_keys=self._out(emit_map))
+    def __init__(
+        self,
+        mapper_factory: MapperFactory,
+        emit_map: bool = False,
+        local_map_size: int = 0,
+        local_map_stride: int = 1,
+    ) -> None:
+        if (
+            local_map_size < 0
+            or local_map_stride < 1
+            or (local_map_size and local_map_size % local_map_stride)
+        ):
+            raise ValueError(
+                "local_map_size must be >= 0 and a multiple of local_map_stride (>= 1), got "
+                f"{local_map_size} and {local_map_stride}"
+            )
+        keys = [SLAM_POSE, COMPLETENESS, ENTROPY]
+        keys += [SLAM_MAP] if emit_map else []
+        keys += [LOCAL_MAP] if local_map_size else []
+        super().__init__(in_keys=[SCAN, ODOM_POSE, TRUE_POSE], out_keys=keys)
         self.mapper_factory = mapper_factory
         self.emit_map = emit_map
+        self.local_size, self.local_stride = local_map_size, local_map_stride
         self._mapper = None
 
-    @staticmethod
-    def _out(emit_map: bool) -> list[str]:
-        keys = [SLAM_POSE, COMPLETENESS, ENTROPY]
-        return [*keys, SLAM_MAP] if emit_map else keys
+    def local_maps(self) -> np.ndarray:
+        """``(n, size/stride, size/stride)`` float32 crops of each published map."""
+        from mapexplore.slam.grid import probabilities
+
+        m, size, k = self.mapper, self.local_size, self.local_stride
+        spec = self.plan.grid
+        out = np.empty((m.n, size // k, size // k), dtype=np.float32)
+        for i in range(m.n):
+            row, col = spec.world_to_cell(m.pose[i, 0], m.pose[i, 1])
+            r0, c0 = row - size // 2, col - size // 2
+            window = np.full((size, size), 0.5)
+            t = m.ternary(i)
+            rs, re = max(r0, 0), min(r0 + size, spec.height)
+            cs, ce = max(c0, 0), min(c0 + size, spec.width)
+            if rs < re and cs < ce:
+                window[rs - r0 : re - r0, cs - c0 : ce - c0] = probabilities(t[rs:re, cs:ce])
+            out[i] = window.reshape(size // k, k, size // k, k).mean(axis=(1, 3))
+        return out
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -99,6 +138,9 @@ class MappingTransform(Transform):
         if self.emit_map:
             maps = np.stack([m.ternary(i) for i in range(m.n)])
             values[SLAM_MAP] = maps.reshape(*b, *maps.shape[1:])
+        if self.local_size:
+            crops = self.local_maps()
+            values[LOCAL_MAP] = crops.reshape(*b, *crops.shape[1:])
         for key, value in values.items():
             t = torch.from_numpy(value)
             td.set(key, t if dev is None or dev.type == "cpu" else t.to(dev))
@@ -132,4 +174,7 @@ class MappingTransform(Transform):
         if self.emit_map:
             h, w = self.plan.grid.shape
             observation_spec[SLAM_MAP] = Bounded(-1, 100, (*b, h, w), dtype=torch.int8)
+        if self.local_size:
+            s = self.local_size // self.local_stride
+            observation_spec[LOCAL_MAP] = Bounded(0.0, 1.0, (*b, s, s), dtype=torch.float32)
         return observation_spec

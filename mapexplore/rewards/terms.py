@@ -123,10 +123,10 @@ class TimePenalty(RewardTerm):
     """A constant per step (thesis §5.2.1's proposed urgency term); weight it negative.
 
     Args:
-        value: Paid every non-terminal step (e.g. -0.01).
+        value: Paid every non-terminal step; with the default -1 the weight is the penalty.
     """
 
-    def __init__(self, value: float = -0.01, weight: float = 1.0) -> None:
+    def __init__(self, value: float = -1.0, weight: float = 1.0) -> None:
         self.weight = float(weight)
         self.value = float(value)
 
@@ -197,3 +197,15 @@ class Curiosity(RewardTerm):
                 mem.append((x, y))
                 out[i] = self.alpha * sum(d) / len(mem)  # the new point adds a 0 distance
         return out
+
+
+#: The term class for each config key, so that a term can be added from the command line by
+#: name alone (``+reward.terms.time_penalty.weight=0.01``); ``_target_`` overrides it.
+TERMS: dict[str, type[RewardTerm]] = {
+    "map_completed": MapCompleted,
+    "crashed": Crashed,
+    "area_gain": AreaGain,
+    "information_gain": InformationGain,
+    "curiosity": Curiosity,
+    "time_penalty": TimePenalty,
+}

@@ -10,7 +10,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-from mapexplore.rewards.terms import RewardTerm
+from mapexplore.rewards.terms import TERMS, RewardTerm
 
 TERMS_KEY = "reward_terms"
 
@@ -36,12 +36,27 @@ class Reward(Transform):
 
     def __init__(self, terms: Mapping[str, RewardTerm], exclusive: bool = True) -> None:
         super().__init__(in_keys=[], out_keys=["reward"])
-        terms = dict(terms)
-        bad = [k for k, t in terms.items() if not isinstance(t, RewardTerm)]
-        if bad:
-            raise ValueError(f"reward.terms.{bad[0]} is not a reward term (got {terms[bad[0]]!r})")
-        self.terms = terms
+        self.terms = {name: self._build(name, term) for name, term in dict(terms).items()}
         self.exclusive = exclusive
+
+    @staticmethod
+    def _build(name: str, term: object) -> RewardTerm:
+        """A term object as it is, or one built by key from its parameters."""
+        if isinstance(term, RewardTerm):
+            return term
+        if isinstance(term, Mapping):
+            if name not in TERMS:
+                raise ValueError(
+                    f"unknown reward term reward.terms.{name}; known terms: {', '.join(TERMS)} "
+                    "(or give a _target_)"
+                )
+            params = dict(term)
+            cls = TERMS[name]
+            try:
+                return cls(**params)
+            except TypeError as exc:
+                raise ValueError(f"reward.terms.{name}: {exc}") from exc
+        raise ValueError(f"reward.terms.{name} is not a reward term (got {term!r})")
 
     def _n(self, td: TensorDictBase) -> int:
         return max(int(np.prod(td.batch_size)), 1)
