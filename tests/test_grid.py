@@ -139,3 +139,18 @@ def test_save_ros_map_round_trip(tmp_path):
     assert img.shape == (4, 6)
     assert np.all(img[-1] == 254)  # row 0 (lowest y) is the image's bottom row
     assert img[0, 5] == 0 and img[1, 1] == 205
+
+
+def test_scan_ids_wrap_without_losing_known_cells():
+    from mapexplore.slam.grid import STAMP_WRAP
+
+    _, lidar, grids = _corridor()
+    _scan(lidar, grids, [0.5, 0.25, 0.0])
+    known, completeness = grids.counts.copy(), grids.completeness().copy()
+    grids._scan_id[0] = STAMP_WRAP
+    _scan(lidar, grids, [0.5, 0.25, 0.0])
+    assert grids._scan_id[0] == 2
+    np.testing.assert_array_equal(grids.counts, known)  # nothing is counted twice
+    assert grids.completeness() == pytest.approx(completeness)
+    assert (grids.stamp[0] > 0).sum() == known[0, 0]
+    assert OCCUPIED in grids.ternary(0)  # this scan's hits still took precedence

@@ -34,6 +34,8 @@ import numpy as np
 from mapexplore.floorplan.model import GridSpec
 
 UNKNOWN, FREE, OCCUPIED = -1, 0, 100  # ROS OccupancyGrid values
+#: Scan ids live in int16 stamps (half the memory traffic of int32); they restart here.
+STAMP_WRAP = 32000
 
 
 @dataclass(frozen=True, slots=True)
@@ -202,6 +204,13 @@ def integrate_scans(
     """:func:`integrate_scan` for grids ``idx[j]`` with ``poses[j]`` and ``ranges[j]``."""
     for j in range(idx.shape[0]):
         i = idx[j]
+        if scan_ids[i] >= STAMP_WRAP:  # keep ids in int16: known cells become "seen once"
+            g = stamp[i]
+            for r in range(g.shape[0]):
+                for c in range(g.shape[1]):
+                    if g[r, c] != 0:
+                        g[r, c] = 1
+            scan_ids[i] = 1
         scan_ids[i] += 1
         integrate_scan(
             logodds[i],
@@ -243,7 +252,7 @@ class OccupancyGrids:
         self.free_mask = np.ascontiguousarray(free_mask, dtype=np.bool_)
         self.free_total = int(self.free_mask.sum())
         self.logodds = np.zeros((n, *spec.shape), dtype=np.float32)
-        self.stamp = np.zeros((n, *spec.shape), dtype=np.int32)  # last scan id; 0 = unknown
+        self.stamp = np.zeros((n, *spec.shape), dtype=np.int16)  # see integrate_scan; 0 = unknown
         self._scan_id = np.zeros(n, dtype=np.int64)
         self.counts = np.zeros((n, 2), dtype=np.int64)  # known cells, known free-mask cells
         self._fan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
