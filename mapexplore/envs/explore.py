@@ -225,7 +225,7 @@ class ExploreEnv(EnvBase):
         b = tuple(self.batch_size)
         as_t = torch.from_numpy
         out = {
-            SCAN: as_t(scan.astype(np.float32).reshape(*b, -1)),
+            SCAN: as_t(np.asarray(scan, dtype=np.float32).reshape(*b, -1)),  # no copy
             ODOM_POSE: as_t(odom.astype(np.float32).reshape(*b, 3)),
             TRUE_POSE: as_t(true.astype(np.float32).reshape(*b, 3)),
             CONTACT: as_t(contact.reshape(*b, 1)),

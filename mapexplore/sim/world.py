@@ -136,6 +136,12 @@ class World:
         self.dt = self.world.physics_dt
         self.controller = controller or ControllerParams()
         self._low, self._high = self.robot.action_low, self.robot.action_high
+        r, pid, dt = self.robot, self.controller, self.dt
+        self._limits = np.array([
+            pid.kp, pid.ki, pid.kd, pid.integral_limit, r.max_linear_acc * dt,
+            r.max_angular_acc * dt, -r.max_linear if r.allow_reverse else 0.0, r.max_linear,
+            r.max_angular,
+        ])  # fmt: skip
         # per robot: wheel command v, ω and PID state (integral, previous error) per channel
         self._state = np.zeros((n, 6))
         self.contact = np.zeros(n, dtype=bool)
@@ -289,23 +295,8 @@ class World:
         integrated into the wheel command; pymunk's C accessors read the bodies and set the
         wheels' control bodies.
         """
-        r, pid = self.robot, self.controller
         target = np.clip(setpoints, self._low, self._high)
-        dt = self.dt
-        v_lo = -r.max_linear if r.allow_reverse else 0.0
-        limits = np.array(
-            [
-                pid.kp,
-                pid.ki,
-                pid.kd,
-                pid.integral_limit,
-                r.max_linear_acc * dt,
-                r.max_angular_acc * dt,
-                v_lo,
-                r.max_linear,
-                r.max_angular,
-            ]
-        )
+        dt, limits = self.dt, self._limits
         self._touching.clear()
         space_step, space = _cp.cpSpaceStep, self.space._space
         batched = self.n >= BATCH_IO_MIN_ROBOTS
