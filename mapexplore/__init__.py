@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from mapexplore.config import register_resolvers
+
 __version__ = "0.1.0"
 
 GYM_ID = "mapexplore/Explore-v0"
@@ -19,3 +21,4 @@ def _register_gymnasium() -> None:
 
 
 _register_gymnasium()
+register_resolvers()

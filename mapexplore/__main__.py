@@ -16,26 +16,15 @@ log = logging.getLogger("mapexplore")
 
 def run(cfg: DictConfig, out_dir: Path) -> dict:
     """Run the configured job into ``out_dir`` and return its summary (callable from tests)."""
-    from hydra.utils import instantiate
-
-    from mapexplore.envs.factory import make_base_env, make_sim_params
+    from mapexplore.envs.factory import make_env, make_sim_params
     from mapexplore.rollout import WallAvoider, run_rollout
 
-    env_cfg = OmegaConf.to_container(cfg.env, resolve=True)
-    sim = make_sim_params(env_cfg)
-    mapper = instantiate(cfg.slam)
-    if env_cfg.get("num_envs") not in (None, 1):
+    if cfg.env.get("num_envs") not in (None, 1):
         raise ConfigError("the rollout job drives one robot: set env.num_envs=null")
-    env = make_base_env(
-        env_cfg["floorplan"],
-        sim=sim,
-        mapper=mapper,
-        start=env_cfg.get("start", "all"),
-        seed=int(cfg.seed),
-        emit_map=True,
-    )
+    env = make_env(cfg, seed=int(cfg.seed), emit_map=True)
     env.set_seed(int(cfg.seed))
-    policy = WallAvoider(sim.robot.max_linear, sim.robot.max_angular, seed=int(cfg.seed))
+    robot = make_sim_params(OmegaConf.to_container(cfg.env, resolve=True)).robot
+    policy = WallAvoider(robot.max_linear, robot.max_angular, seed=int(cfg.seed))
     r = cfg.rollout
     return run_rollout(
         env,

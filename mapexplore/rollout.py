@@ -69,7 +69,8 @@ def run_rollout(
     frame_every: int = 2,
     scale: float = 40.0,
 ) -> dict:
-    """Drive ``policy`` for ``steps`` control steps in a single-robot mapped env.
+    """Drive ``policy`` in a single-robot env from :func:`make_env` for ``steps`` control
+    steps or until the episode ends (map completed, or the episode's step limit).
 
     Writes ``map.png``, ``map.pgm``/``map.yaml`` (ROS map_server), ``trajectory.csv``,
     ``summary.json`` and, with ``gif``, ``episode.gif`` into ``out_dir``; returns the summary.
@@ -112,11 +113,16 @@ def run_rollout(
     if gif and frames:
         save_animation(frames, out_dir / "episode.gif", fps=10)
     length = float(np.hypot(*np.diff(traj[:, :2], axis=0).T).sum())
+    episode = td["episode"]
     summary = {
         "floorplan": plan.name,
         "start": env.base_env.start_names[0],
-        "steps": steps,
+        "steps": int(episode["actions"].item()),
         "map_completeness": round(c, 4),
+        "success": bool(episode["success"].item()),
+        "reward": round(float(episode["reward"].item()), 4),
+        **{k: round(float(v.item()), 4) for k, v in episode.items() if k.startswith("reward_")},
+        "crash_steps": int(episode["crash_steps"].item()),
         "contact_steps": contacts,
         "trajectory_length_m": round(length, 3),
     }

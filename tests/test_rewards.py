@@ -190,3 +190,11 @@ def test_train_and_eval_envs_match():
         train.observation_spec["observation"].shape[-1]
         == (evaluate.observation_spec["observation"].shape[-1])
     )
+
+
+@pytest.mark.parametrize(("plan", "k"), [("maze", 0.8), ("apartment", 1.8), ("apartment2", 1.8)])
+def test_curiosity_k_follows_the_plan_as_in_the_thesis(plan, k):
+    env = make_env(cfg("reward=curiosity", f"env.floorplan={plan}"))
+    assert env.transform[-2].terms["curiosity"].k == k
+    env = make_env(cfg("reward=curiosity", f"env.floorplan={plan}", "reward.terms.curiosity.k=1.1"))
+    assert env.transform[-2].terms["curiosity"].k == 1.1
