@@ -1,14 +1,21 @@
-# python -m mapexplore: the main job. Until the learning agents land it drives a scripted
-# wall-avoiding explorer through the floor plan and writes its map, trajectory and a GIF.
+# python -m mapexplore: the main job. mode=rollout (default) drives a scripted wall-avoiding
+# explorer through the plan and writes its map, trajectory and a GIF; mode=train trains the
+# agent of algo= on the budget of budget=.
 defaults:
   - env: default
   - slam: ground_truth
   - reward: curiosity
+  - algo: ddpg
+  - budget: short
   - _self_
 
+mode: rollout                  # rollout | train
 seed: 0
+device: auto                   # auto | cpu | cuda
+train:
+  num_envs: 4                  # robots per collector step
 episode:
-  max_steps: 1000              # T: truncation
+  max_steps: ${budget.max_steps}  # T: truncation (thesis: 1000)
   completeness_threshold: 0.93 # C: success and termination
   l_min: 0.2                   # crash threshold on the nearest lidar range (m)
 features:

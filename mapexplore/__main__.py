@@ -45,7 +45,14 @@ def _app(cfg: DictConfig) -> None:
 
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
-        run(cfg, out_dir)
+        if cfg.mode == "train":
+            from mapexplore.train import train
+
+            train(cfg, out_dir)
+        elif cfg.mode == "rollout":
+            run(cfg, out_dir)
+        else:
+            raise ConfigError(f"mode must be rollout or train, got {cfg.mode!r}")
     except (ConfigError, FloorPlanError) as exc:
         log.error("%s", exc)
         sys.exit(2)

@@ -10,8 +10,8 @@ from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from mapexplore.envs.factory import ConfigError, make_env
-from mapexplore.rewards import AreaGain, Curiosity, InformationGain, TimePenalty
+from mapexplore.envs.factory import ConfigError, find_transform, make_env
+from mapexplore.rewards import AreaGain, Curiosity, InformationGain, Reward, TimePenalty
 
 REWARDS = ["baseline", "oracle", "infogain", "curiosity"]
 
@@ -195,6 +195,6 @@ def test_train_and_eval_envs_match():
 @pytest.mark.parametrize(("plan", "k"), [("maze", 0.8), ("apartment", 1.8), ("apartment2", 1.8)])
 def test_curiosity_k_follows_the_plan_as_in_the_thesis(plan, k):
     env = make_env(cfg("reward=curiosity", f"env.floorplan={plan}"))
-    assert env.transform[-2].terms["curiosity"].k == k
+    assert find_transform(env, Reward).terms["curiosity"].k == k
     env = make_env(cfg("reward=curiosity", f"env.floorplan={plan}", "reward.terms.curiosity.k=1.1"))
-    assert env.transform[-2].terms["curiosity"].k == 1.1
+    assert find_transform(env, Reward).terms["curiosity"].k == 1.1

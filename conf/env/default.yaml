@@ -1,6 +1,6 @@
 # The simulated robot, its sensors and the floor plan (mapexplore/sim, mapexplore/sensors).
 floorplan: maze        # built-in name (maze, apartment, apartment2) or a path (.yaml / .json)
-start: all             # a start name, a list of names, all, uniform or random
+start: first           # first (the plan's training start), a name, a list, all, uniform, random
 num_envs: null         # null: one robot (batch_size []); N: a natively batched env
 robot:
   radius: 0.105

@@ -26,7 +26,13 @@ from mapexplore.sensors.odometry import Odometry, OdometryParams
 from mapexplore.sim.world import ControllerParams, RobotParams, World, WorldParams
 
 #: Keys written by the env.
-SCAN, ODOM_POSE, TRUE_POSE, CONTACT = "scan", "odom_pose", "true_pose", "contact"
+SCAN, ODOM_POSE, TRUE_POSE, CONTACT, START_ID = (
+    "scan",
+    "odom_pose",
+    "true_pose",
+    "contact",
+    "start_id",
+)
 
 
 @dataclass(frozen=True)
@@ -45,8 +51,9 @@ class StartSampler:
 
     Args:
         plan: The floor plan.
-        start: A start name, a list of names (cycled per reset), ``"all"`` (every start, in
-            order), ``"uniform"`` (a start drawn uniformly, with random yaw, as the thesis's
+        start: A start name, a list of names (cycled per reset), ``"first"`` (the plan's
+            first start, its training start), ``"all"`` (every start, in order),
+            ``"uniform"`` (a start drawn uniformly, with random yaw, as the thesis's
             random-start experiment) or ``"random"`` (any free pose with enough clearance,
             random yaw).
         robot_radius: Clearance required for random poses.
@@ -57,6 +64,8 @@ class StartSampler:
         self.mode = "named"
         if start == "all":
             names = [s.name for s in plan.starts]
+        elif start == "first":
+            names = [plan.starts[0].name]
         elif start in ("uniform", "random"):
             self.mode, names = str(start), [s.name for s in plan.starts]
         elif isinstance(start, str):
@@ -74,6 +83,11 @@ class StartSampler:
     def restart(self) -> None:
         """Begin the cycle of named starts again (on reseeding)."""
         self._count = 0
+
+    def index(self, name: str) -> int:
+        """Index of start ``name`` in the plan (-1 for a random pose)."""
+        names = [s.name for s in self.plan.starts]
+        return names.index(name) if name in names else -1
 
     def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, str]:
         """Return a pose ``(3,)`` and the name of the start it came from."""
@@ -140,7 +154,8 @@ class ExploreEnv(EnvBase):
     """Robots with a 360° lidar in a floor plan.
 
     Observations: ``scan`` (num_beams ranges, metres), ``odom_pose`` (x, y, yaw from
-    odometry), ``true_pose`` (for metrics only), ``contact`` (touched a wall during the step).
+    odometry), ``true_pose`` (for metrics only), ``contact`` (touched a wall during the step),
+    ``start_id`` (index into ``plan.starts`` of the episode's start, -1 for a random pose).
     Action: ``(v, ω)`` setpoint, bounded by the robot's limits. The reward is zero: rewards
     are transforms (:mod:`mapexplore.rewards`). The env never ends an episode by itself;
     episode rules are transforms too.
@@ -169,6 +184,7 @@ class ExploreEnv(EnvBase):
         self.sim = sim or SimParams()
         self.n = 1 if num_envs is None else int(num_envs)
         self.robots = RobotBatch(plan, self.n, self.sim, start, seed)
+        self._start_ids = np.full(self.n, -1, dtype=np.int64)
         self._make_specs()
 
     @property
@@ -186,6 +202,7 @@ class ExploreEnv(EnvBase):
                 ODOM_POSE: Unbounded((*b, 3), dtype=torch.float32),
                 TRUE_POSE: Unbounded((*b, 3), dtype=torch.float32),
                 CONTACT: Binary(n=1, shape=(*b, 1), dtype=torch.bool),
+                START_ID: Unbounded((*b, 1), dtype=torch.int64),
             },
             shape=b,
         )
@@ -206,6 +223,8 @@ class ExploreEnv(EnvBase):
         if tensordict is not None and "_reset" in tensordict.keys():
             idx = np.nonzero(tensordict.get("_reset").reshape(self.n).cpu().numpy())[0]
         scan, odom, true = self.robots.reset(idx)
+        for i in idx:
+            self._start_ids[i] = self.robots.starts.index(self.robots.start_names[i])
         return self._pack(scan, odom, true, np.zeros(self.n, dtype=bool), None)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -229,6 +248,7 @@ class ExploreEnv(EnvBase):
             ODOM_POSE: as_t(odom.astype(np.float32).reshape(*b, 3)),
             TRUE_POSE: as_t(true.astype(np.float32).reshape(*b, 3)),
             CONTACT: as_t(contact.reshape(*b, 1)),
+            START_ID: as_t(self._start_ids.reshape(*b, 1).copy()),
             "done": as_t(np.zeros((*b, 1), dtype=bool)),
             "terminated": as_t(np.zeros((*b, 1), dtype=bool)),
         }

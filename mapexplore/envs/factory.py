@@ -147,3 +147,17 @@ def make_envs(cfg: Mapping[str, Any], *, seed: int = 0) -> tuple[TransformedEnv,
     train = make_env(cfg, seed=seed)
     single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
     return train, make_env(single, seed=seed + 10_000)
+
+
+def find_transform(env: TransformedEnv, cls: type):
+    """The first transform of type ``cls`` in ``env`` (searching nested ``Compose``)."""
+    from torchrl.envs import Compose
+
+    stack = list(env.transform) if isinstance(env.transform, Compose) else [env.transform]
+    while stack:
+        t = stack.pop(0)
+        if isinstance(t, cls):
+            return t
+        if isinstance(t, Compose):
+            stack = list(t) + stack
+    raise LookupError(f"no {cls.__name__} in the env's transforms")

@@ -1,0 +1,14 @@
+# DDPG (thesis §4.5.2, Table B.1).
+name: ddpg
+hidden: 512
+actor_lr: 1.0e-3
+critic_lr: 1.0e-4
+tau: 1.0e-3
+gamma: 0.99
+batch_size: 64
+buffer_size: 1000000
+ema_decay: 0.999
+ou_theta: 0.15
+ou_sigma: 0.2
+ou_annealing_steps: 100000
+reverse: false          # allow negative linear speed (thesis §5.5.1, fix 1)

@@ -1,0 +1,7 @@
+# Minutes on a laptop.
+frames: 20000
+init_random_frames: 1000
+frames_per_batch: 100
+updates_per_batch: 25
+max_steps: 400
+eval_episodes: 11

@@ -1,0 +1,7 @@
+# The thesis's step counts (up to ~400k actions per run, T = 1000).
+frames: 400000
+init_random_frames: 5000
+frames_per_batch: 200
+updates_per_batch: 50
+max_steps: 1000
+eval_episodes: 11

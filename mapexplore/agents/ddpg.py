@@ -1,0 +1,172 @@
+"""DDPG as in the thesis (§4.5.2, Appendix B), on TorchRL's building blocks.
+
+Actor and critic: three dense layers of 512 units with ReLU and batch normalisation after
+each (no bias where batch norm follows), weights and biases drawn from U(-1/512, 1/512). The
+actor's heads are a sigmoid for the linear speed (tanh with ``reverse``) and a tanh for the
+turn rate, scaled to the robot's limits; the critic takes the action at its second layer and
+has a linear output. ``DDPGLoss`` with target networks updated by ``SoftUpdate`` (τ = 1e-3),
+Ornstein-Uhlenbeck exploration noise (``OrnsteinUhlenbeckProcessModule``), and an exponential
+moving average of the actor's parameters (eq. 4.13, ``torch.optim.swa_utils``) that is the
+policy evaluated and saved.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from torchrl.modules import OrnsteinUhlenbeckProcessModule, ValueOperator
+from torchrl.objectives import DDPGLoss, SoftUpdate
+
+
+@dataclass(frozen=True)
+class DDPGParams:
+    """Hyper-parameters (thesis Table B.1); field names match ``conf/algo/ddpg.yaml``."""
+
+    hidden: int = 512
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-4
+    tau: float = 1e-3
+    gamma: float = 0.99
+    batch_size: int = 64
+    buffer_size: int = 1_000_000
+    ema_decay: float = 0.999
+    ou_theta: float = 0.15
+    ou_sigma: float = 0.2
+    ou_annealing_steps: int = 100_000
+    reverse: bool = False
+
+
+def _init_uniform(module: nn.Module, bound: float) -> None:
+    for p in module.parameters():
+        nn.init.uniform_(p, -bound, bound)
+
+
+def _block(n_in: int, n_out: int) -> list[nn.Module]:
+    return [nn.Linear(n_in, n_out, bias=False), nn.BatchNorm1d(n_out), nn.ReLU()]
+
+
+class _Flat(nn.Module):
+    """Run a batch-norm network on any leading shape by flattening it."""
+
+    def _flat(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
+        return x.reshape(-1, x.shape[-1]), x.shape[:-1]
+
+
+class ActorNet(_Flat):
+    """observation → (v, ω) within ``[low, high]``."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        low: torch.Tensor,
+        high: torch.Tensor,
+        hidden: int = 512,
+        reverse: bool = False,
+    ) -> None:
+        super().__init__()
+        self.body = nn.Sequential(
+            *_block(obs_dim, hidden), *_block(hidden, hidden), *_block(hidden, hidden)
+        )
+        self.head = nn.Linear(hidden, 2)
+        self.reverse = reverse
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+        _init_uniform(self, 1.0 / hidden)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x, lead = self._flat(obs)
+        z = self.head(self.body(x))
+        v01 = (torch.tanh(z[:, 0]) + 1) / 2 if self.reverse else torch.sigmoid(z[:, 0])
+        w01 = (torch.tanh(z[:, 1]) + 1) / 2
+        unit = torch.stack([v01, w01], dim=-1)
+        return (self.low + (self.high - self.low) * unit).reshape(*lead, 2)
+
+
+class CriticNet(_Flat):
+    """(observation, action) → Q; the action joins at the second layer."""
+
+    def __init__(self, obs_dim: int, hidden: int = 512) -> None:
+        super().__init__()
+        self.first = nn.Sequential(*_block(obs_dim, hidden))
+        self.rest = nn.Sequential(*_block(hidden + 2, hidden), *_block(hidden, hidden))
+        self.out = nn.Linear(hidden, 1)
+        _init_uniform(self, 1.0 / hidden)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        x, lead = self._flat(obs)
+        a = action.reshape(-1, 2)
+        q = self.out(self.rest(torch.cat([self.first(x), a], dim=-1)))
+        return q.reshape(*lead, 1)
+
+
+class DDPGAgent:
+    """The actor, critic, loss, target updater, optimisers, exploration and EMA policy."""
+
+    def __init__(self, obs_dim: int, action_spec, params: DDPGParams, device: torch.device) -> None:
+        self.params = params
+        space = action_spec.space
+        low, high = space.low.reshape(-1, 2)[0], space.high.reshape(-1, 2)[0]
+        actor = ActorNet(obs_dim, low, high, params.hidden, params.reverse).to(device)
+        critic = CriticNet(obs_dim, params.hidden).to(device)
+        self.actor = TensorDictModule(actor, in_keys=["observation"], out_keys=["action"])
+        self.critic = ValueOperator(critic, in_keys=["observation", "action"])
+        self.loss = DDPGLoss(self.actor, self.critic, delay_actor=True, delay_value=True)
+        self.loss.make_value_estimator(gamma=params.gamma)
+        self.target_updater = SoftUpdate(self.loss, tau=params.tau)
+        self.actor_optim = torch.optim.Adam(
+            self.loss.actor_network_params.parameters(), lr=params.actor_lr
+        )
+        self.critic_optim = torch.optim.Adam(
+            self.loss.value_network_params.parameters(), lr=params.critic_lr
+        )
+        self.noise = OrnsteinUhlenbeckProcessModule(
+            spec=action_spec.clone(),
+            theta=params.ou_theta,
+            sigma=params.ou_sigma,
+            annealing_num_steps=params.ou_annealing_steps,
+            device=device,
+        )
+        self.explore = TensorDictSequential(self.actor, self.noise)
+        self.ema = AveragedModel(
+            actor, multi_avg_fn=get_ema_multi_avg_fn(params.ema_decay), use_buffers=True
+        )
+        self.ema_policy = TensorDictModule(
+            self.ema.module, in_keys=["observation"], out_keys=["action"]
+        )
+
+    def update(self, batch) -> dict[str, float]:
+        """One gradient step of critic and actor, target soft update, EMA update."""
+        self.actor.train()
+        self.critic.train()
+        losses = self.loss(batch)
+        self.critic_optim.zero_grad()
+        self.actor_optim.zero_grad()
+        # both backward passes before either step: the actor's loss reads the critic's weights
+        # (detached), which a critic step would change in place
+        (losses["loss_value"] + losses["loss_actor"]).backward()
+        self.critic_optim.step()
+        self.actor_optim.step()
+        self.target_updater.step()
+        self.ema.update_parameters(self.actor.module)
+        self.actor.eval()  # batch norm uses its running statistics when acting
+        return {k: float(v.detach()) for k, v in losses.items() if k.startswith("loss_")}
+
+    def state_dict(self) -> dict:
+        return {
+            "loss": self.loss.state_dict(),
+            "actor_optim": self.actor_optim.state_dict(),
+            "critic_optim": self.critic_optim.state_dict(),
+            "noise": self.noise.state_dict(),
+            "ema": self.ema.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.actor_optim.load_state_dict(state["actor_optim"])
+        self.critic_optim.load_state_dict(state["critic_optim"])
+        self.noise.load_state_dict(state["noise"])
+        self.ema.load_state_dict(state["ema"])

@@ -1,0 +1,109 @@
+"""Run records: ``episodes.csv`` rows, one per finished episode (the contract analysis reads).
+
+Columns: ``phase`` (train/eval), ``episode``, ``env_steps`` (training frames so far),
+``map_completeness`` (fraction), ``success``, ``end_reason``, ``reward``, one
+``reward_<term>`` per reward term, ``crash_steps``, ``trajectory_length_m``, ``actions``,
+``floorplan``, ``start``, ``seed``, ``wall_time_s``.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+
+BASE_COLUMNS = [
+    "phase",
+    "episode",
+    "env_steps",
+    "map_completeness",
+    "success",
+    "end_reason",
+    "reward",
+]
+TAIL_COLUMNS = [
+    "crash_steps",
+    "trajectory_length_m",
+    "actions",
+    "floorplan",
+    "start",
+    "seed",
+    "wall_time_s",
+]
+
+
+class EpisodeWriter:
+    """Append episode rows to ``episodes.csv`` (flushed per row, so a killed run keeps them).
+
+    Args:
+        path: The CSV file; created with a header if missing.
+        term_names: The reward terms, for the ``reward_<term>`` columns.
+        floorplan: Plan name written in every row.
+        start_names: Start names indexed by the env's ``start_id``.
+        seed: Run seed written in every row.
+    """
+
+    def __init__(
+        self, path: Path, term_names: list[str], floorplan: str, start_names: list[str], seed: int
+    ) -> None:
+        self.path = Path(path)
+        self.columns = [*BASE_COLUMNS, *(f"reward_{t}" for t in term_names), *TAIL_COLUMNS]
+        self.term_names, self.floorplan = list(term_names), floorplan
+        self.start_names, self.seed = list(start_names), seed
+        self.t0 = time.time()
+        self.count = {"train": 0, "eval": 0}
+        new = not self.path.exists()
+        self._file = open(self.path, "a", newline="")
+        self._csv = csv.DictWriter(self._file, fieldnames=self.columns)
+        if new:
+            self._csv.writeheader()
+            self._file.flush()
+
+    def start_name(self, start_id: int) -> str:
+        return self.start_names[start_id] if 0 <= start_id < len(self.start_names) else "random"
+
+    def write_finished(self, data: TensorDictBase, phase: str, env_steps: int) -> list[dict]:
+        """Write a row for every step of ``data`` that ended an episode; return the rows."""
+        done = data.get(("next", "done")).reshape(-1)
+        if not done.any():
+            return []
+        nxt = data.get("next").reshape(-1)[done]
+        rows = []
+        for i in range(nxt.shape[0]):
+            ep = nxt[i].get("episode")
+            success = bool(ep["success"].item())
+            row = {
+                "phase": phase,
+                "episode": self.count[phase],
+                "env_steps": env_steps,
+                "map_completeness": round(float(ep["map_completeness"].item()), 6),
+                "success": int(success),
+                "end_reason": "success" if success else "truncated",
+                "reward": round(float(ep["reward"].item()), 6),
+                **{
+                    f"reward_{t}": round(float(ep[f"reward_{t}"].item()), 6)
+                    for t in self.term_names
+                },
+                "crash_steps": int(ep["crash_steps"].item()),
+                "trajectory_length_m": round(float(ep["trajectory_length_m"].item()), 4),
+                "actions": int(ep["actions"].item()),
+                "floorplan": self.floorplan,
+                "start": self.start_name(int(nxt[i].get("start_id").item())),
+                "seed": self.seed,
+                "wall_time_s": round(time.time() - self.t0, 2),
+            }
+            self.count[phase] += 1
+            self._csv.writerow(row)
+            rows.append(row)
+        self._file.flush()
+        return rows
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def as_int(x: torch.Tensor) -> int:
+    return int(x.reshape(-1)[0].item())

@@ -1,0 +1,164 @@
+"""Training: ``train(cfg, out_dir) -> metrics`` (``python -m mapexplore mode=train``).
+
+Collector → replay buffer → DDPG updates, with a progress bar, one ``episodes.csv`` row per
+finished episode, a final noise-free evaluation from the training start (thesis §5.1: 11
+episodes) with the EMA policy, ``summary.json`` and a checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+log = logging.getLogger(__name__)
+
+KEEP = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        from mapexplore.envs.factory import ConfigError
+
+        raise ConfigError("device=cuda but no CUDA device is available; use device=auto or cpu")
+    return torch.device(name)
+
+
+def evaluate(policy, env, episodes: int, writer, env_steps: int) -> list[dict]:
+    """Run ``episodes`` noise-free episodes of ``policy`` in ``env``; write and return rows."""
+    from torchrl.envs import StepCounter
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from mapexplore.envs.factory import find_transform
+
+    rows = []
+    max_steps = int(find_transform(env, StepCounter).max_steps)
+    policy.eval()
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(episodes):
+            traj = env.rollout(max_steps + 1, policy, break_when_any_done=True)
+            rows += writer.write_finished(traj, "eval", env_steps)
+    return rows
+
+
+def train(cfg: DictConfig, out_dir: Path) -> dict:
+    """Train the configured agent; return the summary written to ``summary.json``."""
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.envs import InitTracker
+
+    from mapexplore.agents.ddpg import DDPGAgent, DDPGParams
+    from mapexplore.envs.factory import build_dataclass, find_transform, make_env
+    from mapexplore.records import EpisodeWriter
+    from mapexplore.rewards import Reward
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seed, budget = int(cfg.seed), cfg.budget
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)  # noqa: NPY002 - only libraries that use the global state
+    device = pick_device(str(cfg.device))
+    algo = OmegaConf.to_container(cfg.algo, resolve=True)
+    algo.pop("name", None)
+    params = build_dataclass(DDPGParams, algo, "algo")
+
+    env = make_env(cfg, seed=seed, num_envs=int(cfg.train.num_envs))
+    env.append_transform(InitTracker())
+    single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
+    eval_env = make_env(single, seed=seed + 10_000)
+    plan = env.base_env.plan
+    terms = list(find_transform(env, Reward).terms)
+    writer = EpisodeWriter(
+        out_dir / "episodes.csv", terms, plan.name, [s.name for s in plan.starts], seed
+    )
+
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    agent = DDPGAgent(obs_dim, env.action_spec, params, device)
+    agent.actor.eval()
+    frames = int(budget.frames)
+    collector = Collector(
+        env,
+        agent.explore,
+        frames_per_batch=int(budget.frames_per_batch),
+        total_frames=frames,
+        init_random_frames=int(budget.init_random_frames),
+        device=device,
+    )
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(min(params.buffer_size, frames), device=device),
+        batch_size=params.batch_size,
+    )
+    done_frames, losses, recent = 0, {}, []
+    t0 = time.time()
+    bar = tqdm(total=frames, desc="train", unit="frame", dynamic_ncols=True)
+    for data in collector:
+        n = data.numel()
+        done_frames += n
+        buffer.extend(data.reshape(-1).select(*KEEP))
+        agent.noise.step(n)
+        recent += writer.write_finished(data, "train", done_frames)
+        recent = recent[-20:]
+        if done_frames >= int(budget.init_random_frames) and len(buffer) >= params.batch_size:
+            for _ in range(int(budget.updates_per_batch)):
+                losses = agent.update(buffer.sample().to(device))
+                if not all(np.isfinite(v) for v in losses.values()):
+                    raise FloatingPointError(f"non-finite loss {losses} at frame {done_frames}")
+        bar.update(n)
+        if recent:
+            bar.set_postfix(
+                completeness=f"{np.mean([r['map_completeness'] for r in recent]):.1%}",
+                success=f"{np.mean([r['success'] for r in recent]):.0%}",
+                refresh=False,
+            )
+    bar.close()
+    collector.shutdown()
+    train_time = time.time() - t0
+
+    eval_rows = evaluate(agent.ema_policy, eval_env, int(budget.eval_episodes), writer, done_frames)
+    writer.close()
+    torch.save(
+        {
+            "algo": "ddpg",
+            "obs_dim": obs_dim,
+            "agent": agent.state_dict(),
+            "config": OmegaConf.to_container(cfg, resolve=True),
+        },
+        out_dir / "checkpoint.pt",
+    )
+    summary = {
+        "algo": "ddpg",
+        "floorplan": plan.name,
+        "frames": done_frames,
+        "train_episodes": writer.count["train"],
+        "train_time_s": round(train_time, 2),
+        "eval_episodes": len(eval_rows),
+        "eval_map_completeness": float(np.mean([r["map_completeness"] for r in eval_rows]))
+        if eval_rows
+        else None,
+        "eval_success_rate": float(np.mean([r["success"] for r in eval_rows]))
+        if eval_rows
+        else None,
+        "final_losses": losses,
+    }
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    log.info(
+        "trained %d frames in %.0f s; eval completeness %s",
+        done_frames,
+        train_time,
+        summary["eval_map_completeness"],
+    )
+    return summary

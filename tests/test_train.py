@@ -1,0 +1,74 @@
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+
+from mapexplore.records import BASE_COLUMNS, TAIL_COLUMNS
+
+REWARDS = ["baseline", "oracle", "infogain", "curiosity"]
+
+
+def _train(tmp_path, *overrides):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapexplore",
+            "mode=train",
+            "budget=smoke",
+            "device=cpu",
+            f"hydra.run.dir={out}",
+            *overrides,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out
+
+
+@pytest.mark.parametrize("reward", REWARDS)
+def test_ddpg_smoke_every_reward(tmp_path, reward):
+    out = _train(tmp_path, f"reward={reward}")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["algo"] == "ddpg" and summary["frames"] >= 400
+    assert summary["eval_episodes"] == 2
+    assert all(abs(v) < 1e6 for v in summary["final_losses"].values())
+    assert (out / "checkpoint.pt").is_file()
+    with open(out / "episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    header = list(rows[0])
+    assert header[: len(BASE_COLUMNS)] == BASE_COLUMNS
+    assert header[-len(TAIL_COLUMNS) :] == TAIL_COLUMNS
+    assert "reward_map_completed" in header and "reward_crashed" in header
+    phases = [r["phase"] for r in rows]
+    assert phases.count("eval") == 2 and phases.count("train") >= 3
+    for r in rows:
+        assert 0.0 <= float(r["map_completeness"]) <= 1.0
+        assert r["success"] in ("0", "1")
+        assert int(r["actions"]) <= 100  # the smoke budget's T
+        assert r["floorplan"] == "maze" and r["seed"] == "0"
+        assert r["start"] == "entrance"  # the plan's training start
+        total = sum(float(r[k]) for k in header if k.startswith("reward_"))
+        assert float(r["reward"]) == pytest.approx(total, abs=1e-3)
+    train = [int(r["episode"]) for r in rows if r["phase"] == "train"]
+    assert train == list(range(len(train)))
+
+
+def test_bad_mode_is_a_clear_error(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "mapexplore", "mode=fly", f"hydra.run.dir={tmp_path}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert "mode must be rollout or train" in proc.stderr + proc.stdout
