@@ -90,7 +90,7 @@ def _scan_one(
         k0 = int(math.ceil(start / step - 1e-9))
         k1 = int(math.floor((start + span) / step + 1e-9))
         for kk in range(k0, k1 + 1):
-            k = kk % n
+            k = kk if kk < n else kk - n  # k0 < n and the arc spans less than a turn
             denom = dxs[k] * ey - dys[k] * ex
             # t = cross_ae / denom with both negative; t < out[k] <=> cross_ae > out[k] * denom,
             # so the division is paid only for a nearer hit.
