@@ -265,9 +265,9 @@ class World:
         return native[self._robot_rows]
 
     def _drive_batch(self, meas: np.ndarray, wheels: np.ndarray) -> None:
-        out = self._native[:, 1:].copy()  # robots keep their own velocities
+        out = self._out_arr  # shared with self._out: written in place, no copies
+        out[:] = self._native[:, 1:]  # robots keep their own velocities
         out[self._control_rows] = wheels
-        self._out.set_float_buf(out.tobytes())
         pymunk.batch.set_space_bodies(self.space, _WRITE_FIELDS, self._out)
 
     def _native_order(self) -> None:
@@ -280,6 +280,8 @@ class World:
         row = {bid: i for i, bid in enumerate(ids)}
         self._robot_rows = np.array([row[b.id] for b in self.bodies])
         self._control_rows = np.array([row[c.id] for c in self.controls])
+        self._out_arr = np.zeros((len(ids), 3))
+        self._out.set_float_buf(self._out_arr)
 
     @property
     def command(self) -> np.ndarray:
