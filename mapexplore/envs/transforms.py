@@ -141,10 +141,12 @@ class MappingTransform(Transform):
         if self.local_size:
             crops = self.local_maps()
             values[LOCAL_MAP] = crops.reshape(*b, *crops.shape[1:])
-        for key, value in values.items():
-            t = torch.from_numpy(value)
-            td.set(key, t if dev is None or dev.type == "cpu" else t.to(dev))
-        return td
+        on_cpu = dev is None or dev.type == "cpu"
+        tensors = {
+            k: torch.from_numpy(v) if on_cpu else torch.from_numpy(v).to(dev)
+            for k, v in values.items()
+        }
+        return td.update(tensors)  # one update: cheaper than a set per key
 
     # ------------------------------------------------------------------ torchrl hooks
     def _reset(

@@ -282,6 +282,11 @@ class World:
         self._control_rows = np.array([row[c.id] for c in self.controls])
         self._out_arr = np.zeros((len(ids), 3))
         self._out.set_float_buf(self._out_arr)
+        n = len(self.bodies)
+        if (self._robot_rows == np.arange(0, 2 * n, 2)).all() and (
+            self._control_rows == np.arange(1, 2 * n, 2)
+        ).all():  # the usual native order (robot, wheels, robot, ...): slices, not gathers
+            self._robot_rows, self._control_rows = slice(0, 2 * n, 2), slice(1, 2 * n, 2)
 
     @property
     def command(self) -> np.ndarray:
