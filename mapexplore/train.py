@@ -1,8 +1,9 @@
 """Training: ``train(cfg, out_dir) -> metrics`` (``python -m mapexplore mode=train``).
 
 Collector → replay buffer → DDPG updates, with a progress bar, one ``episodes.csv`` row per
-finished episode, a final noise-free evaluation from the training start (thesis §5.1: 11
-episodes) with the EMA policy, ``summary.json`` and a checkpoint.
+finished episode, noise-free evaluations of the EMA policy every ``budget.eval_every`` frames
+and at the end (thesis §5.1: 11 episodes from the training start), ``summary.json`` and the
+checkpoints ``latest.pt`` and ``best.pt`` (best mean evaluation completeness).
 """
 
 from __future__ import annotations
@@ -103,6 +104,20 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         batch_size=params.batch_size,
     )
     done_frames, losses, recent = 0, {}, []
+    next_eval, best = int(budget.eval_every), -1.0
+
+    def save(name: str) -> None:
+        torch.save(
+            {
+                "algo": "ddpg",
+                "obs_dim": obs_dim,
+                "frames": done_frames,
+                "agent": agent.state_dict(),
+                "config": OmegaConf.to_container(cfg, resolve=True),
+            },
+            out_dir / name,
+        )
+
     t0 = time.time()
     bar = tqdm(total=frames, desc="train", unit="frame", dynamic_ncols=True)
     for data in collector:
@@ -117,6 +132,16 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
                 losses = agent.update(buffer.sample().to(device))
                 if not all(np.isfinite(v) for v in losses.values()):
                     raise FloatingPointError(f"non-finite loss {losses} at frame {done_frames}")
+        if done_frames >= next_eval:  # periodic noise-free evaluation, best checkpoint
+            next_eval += int(budget.eval_every)
+            rows = evaluate(
+                agent.ema_policy, eval_env, int(budget.eval_episodes_periodic), writer, done_frames
+            )
+            score = float(np.mean([r["map_completeness"] for r in rows])) if rows else -1.0
+            save("latest.pt")
+            if score > best:
+                best = score
+                save("best.pt")
         bar.update(n)
         if recent:
             bar.set_postfix(
@@ -130,15 +155,10 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
 
     eval_rows = evaluate(agent.ema_policy, eval_env, int(budget.eval_episodes), writer, done_frames)
     writer.close()
-    torch.save(
-        {
-            "algo": "ddpg",
-            "obs_dim": obs_dim,
-            "agent": agent.state_dict(),
-            "config": OmegaConf.to_container(cfg, resolve=True),
-        },
-        out_dir / "checkpoint.pt",
-    )
+    save("latest.pt")
+    final = float(np.mean([r["map_completeness"] for r in eval_rows])) if eval_rows else -1.0
+    if final > best:
+        save("best.pt")
     summary = {
         "algo": "ddpg",
         "floorplan": plan.name,

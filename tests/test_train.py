@@ -42,7 +42,7 @@ def test_ddpg_smoke_every_reward(tmp_path, reward):
     assert summary["algo"] == "ddpg" and summary["frames"] >= 400
     assert summary["eval_episodes"] == 2
     assert all(abs(v) < 1e6 for v in summary["final_losses"].values())
-    assert (out / "checkpoint.pt").is_file()
+    assert (out / "latest.pt").is_file() and (out / "best.pt").is_file()
     with open(out / "episodes.csv") as f:
         rows = list(csv.DictReader(f))
     header = list(rows[0])
@@ -50,7 +50,8 @@ def test_ddpg_smoke_every_reward(tmp_path, reward):
     assert header[-len(TAIL_COLUMNS) :] == TAIL_COLUMNS
     assert "reward_map_completed" in header and "reward_crashed" in header
     phases = [r["phase"] for r in rows]
-    assert phases.count("eval") == 2 and phases.count("train") >= 3
+    assert phases.count("eval") == 2 + 2  # one periodic (frames 200 and 400) per 200, + 2 final
+    assert phases.count("train") >= 3
     for r in rows:
         assert 0.0 <= float(r["map_completeness"]) <= 1.0
         assert r["success"] in ("0", "1")

@@ -4,4 +4,6 @@ init_random_frames: 100
 frames_per_batch: 50
 updates_per_batch: 5
 max_steps: 100          # episode length T for this budget
+eval_every: 200         # frames between periodic evaluations
+eval_episodes_periodic: 1
 eval_episodes: 2

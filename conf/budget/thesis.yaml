@@ -4,4 +4,6 @@ init_random_frames: 5000
 frames_per_batch: 200
 updates_per_batch: 50
 max_steps: 1000
+eval_every: 25000         # frames between periodic evaluations
+eval_episodes_periodic: 3
 eval_episodes: 11
