@@ -42,6 +42,7 @@ def _app(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
     from mapexplore.floorplan.model import FloorPlanError
+    from mapexplore.train import TrainingError
 
     out_dir = Path(HydraConfig.get().runtime.output_dir)
     try:
@@ -53,7 +54,7 @@ def _app(cfg: DictConfig) -> None:
             run(cfg, out_dir)
         else:
             raise ConfigError(f"mode must be rollout or train, got {cfg.mode!r}")
-    except (ConfigError, FloorPlanError) as exc:
+    except (ConfigError, FloorPlanError, TrainingError) as exc:
         log.error("%s", exc)
         sys.exit(2)
 

@@ -20,6 +20,11 @@ from tqdm import tqdm
 
 log = logging.getLogger(__name__)
 
+
+class TrainingError(RuntimeError):
+    """Training cannot go on (for example a non-finite loss); the message says why."""
+
+
 KEEP = (
     "observation",
     "action",
@@ -129,9 +134,15 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         recent = recent[-20:]
         if done_frames >= int(budget.init_random_frames) and len(buffer) >= params.batch_size:
             for _ in range(int(budget.updates_per_batch)):
-                losses = agent.update(buffer.sample().to(device))
-                if not all(np.isfinite(v) for v in losses.values()):
-                    raise FloatingPointError(f"non-finite loss {losses} at frame {done_frames}")
+                try:
+                    losses = agent.update(buffer.sample().to(device))
+                except FloatingPointError as exc:
+                    save("latest.pt")
+                    writer.close()
+                    raise TrainingError(
+                        f"{exc} at frame {done_frames}; stopped. The weights before this "
+                        f"update are in {out_dir / 'latest.pt'}"
+                    ) from exc
         if done_frames >= next_eval:  # periodic noise-free evaluation, best checkpoint
             next_eval += int(budget.eval_every)
             rows = evaluate(

@@ -73,3 +73,36 @@ def test_bad_mode_is_a_clear_error(tmp_path):
     )
     assert proc.returncode == 2
     assert "mode must be rollout or train" in proc.stderr + proc.stdout
+
+
+def test_nan_loss_stops_with_a_message_and_a_checkpoint(tmp_path):
+    # A reward term that pays NaN (a reward bug) makes the first critic loss NaN.
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapexplore",
+            "mode=train",
+            "budget=smoke",
+            "device=cpu",
+            "+reward.terms.time_penalty.weight=nan",
+            f"hydra.run.dir={tmp_path}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 2
+    out = proc.stderr + proc.stdout
+    assert "non-finite DDPG loss" in out and "latest.pt" in out
+    assert "Traceback" not in proc.stderr
+    import torch
+
+    state = torch.load(tmp_path / "latest.pt", weights_only=False)
+    params = state["agent"]["loss"]
+    assert all(
+        torch.isfinite(v).all()
+        for k, v in params.items()
+        if "value_network_params" in k and v.is_floating_point()
+    )

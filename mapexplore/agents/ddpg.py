@@ -12,6 +12,7 @@ policy evaluated and saved.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -144,6 +145,10 @@ class DDPGAgent:
         self.actor.train()
         self.critic.train()
         losses = self.loss(batch)
+        values = {k: float(v.detach()) for k, v in losses.items() if k.startswith("loss_")}
+        if not all(math.isfinite(v) for v in values.values()):
+            # before any step: the weights stay as they were, so the last checkpoint is usable
+            raise FloatingPointError(f"non-finite DDPG loss {values}")
         self.critic_optim.zero_grad()
         self.actor_optim.zero_grad()
         # both backward passes before either step: the actor's loss reads the critic's weights
@@ -154,7 +159,7 @@ class DDPGAgent:
         self.target_updater.step()
         self.ema.update_parameters(self.actor.module)
         self.actor.eval()  # batch norm uses its running statistics when acting
-        return {k: float(v.detach()) for k, v in losses.items() if k.startswith("loss_")}
+        return values
 
     def state_dict(self) -> dict:
         return {
