@@ -7,6 +7,7 @@ defaults:
   - reward: curiosity
   - algo: ddpg
   - budget: short
+  - logger: csv
   - _self_
 
 mode: rollout                  # rollout | train

@@ -45,6 +45,28 @@ def pick_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def make_logger(cfg: DictConfig, out_dir: Path):
+    """The TorchRL logger of ``conf/logger/*.yaml`` (``None`` for ``logger=none``), writing
+    into the run directory unless the config names another."""
+    from hydra.utils import instantiate
+
+    spec = OmegaConf.to_container(cfg.logger, resolve=True)
+    if spec.get("_target_") is None:
+        return None
+    for key in ("log_dir", "save_dir"):
+        if key in spec and spec[key] is None:
+            spec[key] = str(out_dir)
+    return instantiate(spec)
+
+
+def log_scalars(logger, values: dict[str, float], step: int) -> None:
+    if logger is None:
+        return
+    for key, value in values.items():
+        if value is not None and np.isfinite(value):
+            logger.log_scalar(key, float(value), step=step)
+
+
 def evaluate(policy, env, episodes: int, writer, env_steps: int) -> list[dict]:
     """Run ``episodes`` noise-free episodes of ``policy`` in ``env``; write and return rows."""
     from torchrl.envs import StepCounter
@@ -108,6 +130,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         storage=LazyTensorStorage(min(params.buffer_size, frames), device=device),
         batch_size=params.batch_size,
     )
+    logger = make_logger(cfg, out_dir)
     done_frames, losses, recent = 0, {}, []
     next_eval, best = int(budget.eval_every), -1.0
 
@@ -149,11 +172,31 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
                 agent.ema_policy, eval_env, int(budget.eval_episodes_periodic), writer, done_frames
             )
             score = float(np.mean([r["map_completeness"] for r in rows])) if rows else -1.0
+            log_scalars(
+                logger,
+                {
+                    "eval/map_completeness": score,
+                    "eval/success_rate": np.mean([r["success"] for r in rows]),
+                },
+                done_frames,
+            )
             save("latest.pt")
             if score > best:
                 best = score
                 save("best.pt")
         bar.update(n)
+        log_scalars(
+            logger,
+            {
+                "train/map_completeness": np.mean([r["map_completeness"] for r in recent])
+                if recent
+                else None,
+                "train/success_rate": np.mean([r["success"] for r in recent]) if recent else None,
+                **{f"loss/{k.removeprefix('loss_')}": v for k, v in losses.items()},
+                "time/frames_per_s": done_frames / max(time.time() - t0, 1e-9),
+            },
+            done_frames,
+        )
         if recent:
             bar.set_postfix(
                 completeness=f"{np.mean([r['map_completeness'] for r in recent]):.1%}",
@@ -186,6 +229,20 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         "final_losses": losses,
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    log_scalars(
+        logger,
+        {
+            "eval/final_map_completeness": summary["eval_map_completeness"],
+            "eval/final_success_rate": summary["eval_success_rate"],
+        },
+        done_frames,
+    )
+    if (
+        logger is not None
+        and hasattr(logger, "experiment")
+        and hasattr(logger.experiment, "finish")
+    ):
+        logger.experiment.finish()
     log.info(
         "trained %d frames in %.0f s; eval completeness %s",
         done_frames,

@@ -106,3 +106,60 @@ def test_nan_loss_stops_with_a_message_and_a_checkpoint(tmp_path):
         for k, v in params.items()
         if "value_network_params" in k and v.is_floating_point()
     )
+
+
+def test_csv_logger_writes_scalars(tmp_path):
+    out = _train(tmp_path, "logger=csv")
+    scalars = out / "logs" / "scalars"
+    for name in ("train/map_completeness", "loss/value", "loss/actor", "eval/map_completeness"):
+        lines = (scalars / f"{name}.csv").read_text().strip().splitlines()
+        assert len(lines) >= 1 and "," in lines[-1]
+
+
+def test_wandb_logger_runs_offline(tmp_path, monkeypatch):
+    import os
+
+    env = {**os.environ, "WANDB_MODE": "offline", "WANDB_SILENT": "true"}
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapexplore",
+            "mode=train",
+            "budget=smoke",
+            "device=cpu",
+            "logger=wandb",
+            f"hydra.run.dir={out}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert list((out / "wandb").glob("offline-run-*"))
+
+
+def test_config_typos_are_rejected(tmp_path):
+    for override, message in (
+        ("budget.frams=10", "Key 'frams' is not in struct"),
+        ("+algo.hiden=5", "unknown key algo.hiden; allowed keys: hidden"),
+    ):
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mapexplore",
+                "mode=train",
+                "budget=smoke",
+                override,
+                f"hydra.run.dir={tmp_path}",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        )
+        assert proc.returncode != 0
+        assert message in proc.stderr + proc.stdout

@@ -1,0 +1,2 @@
+# No scalar logger (episodes.csv and summary.json are always written).
+_target_: null
