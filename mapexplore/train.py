@@ -67,21 +67,68 @@ def log_scalars(logger, values: dict[str, float], step: int) -> None:
             logger.log_scalar(key, float(value), step=step)
 
 
-def evaluate(policy, env, episodes: int, writer, env_steps: int) -> list[dict]:
-    """Run ``episodes`` noise-free episodes of ``policy`` in ``env``; write and return rows."""
+def evaluate(
+    policy, env, episodes: int, writer, env_steps: int, out_dir: Path | None = None
+) -> list[dict]:
+    """Run ``episodes`` noise-free episodes of ``policy`` in ``env``; write and return rows.
+
+    With ``out_dir`` (the final evaluation) also write ``eval_trajectories.csv`` (every
+    episode's true poses) and, for the best episode (highest completeness, then shortest
+    path), its final SLAM map (``best_eval_map.png`` and ROS ``.pgm``/``.yaml``) and a GIF;
+    ``env`` must then emit the map (``make_env(..., emit_map=True)``).
+    """
     from torchrl.envs import StepCounter
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from mapexplore.envs.factory import find_transform
 
-    rows = []
+    rows, best, lines = [], None, ["episode,t,x,y,yaw"]
     max_steps = int(find_transform(env, StepCounter).max_steps)
     policy.eval()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):
             traj = env.rollout(max_steps + 1, policy, break_when_any_done=True)
-            rows += writer.write_finished(traj, "eval", env_steps)
+            new = writer.write_finished(traj, "eval", env_steps)
+            rows += new
+            if out_dir is None or not new:
+                continue
+            row = new[-1]
+            poses = torch.cat([traj["true_pose"][:1], traj["next", "true_pose"]]).numpy()
+            lines += [
+                f"{row['episode']},{t},{x:.4f},{y:.4f},{a:.4f}" for t, (x, y, a) in enumerate(poses)
+            ]
+            key = (row["map_completeness"], -row["trajectory_length_m"])
+            if best is None or key > best[0]:
+                best = (key, row, traj, poses)
+    if out_dir is not None and best is not None:
+        (out_dir / "eval_trajectories.csv").write_text("\n".join(lines) + "\n")
+        _save_best_episode(env, best[1], best[2], best[3], out_dir)
     return rows
+
+
+def _save_best_episode(env, row: dict, traj, poses: np.ndarray, out_dir: Path) -> None:
+    from PIL import Image
+
+    from mapexplore.render import map_rgb, render_frame, save_animation
+    from mapexplore.slam.grid import save_ros_map
+
+    plan = env.base_env.plan
+    maps, scans = traj["next", "slam_map"].numpy(), traj["next", "scan"].numpy()
+    save_ros_map(maps[-1], plan.grid, out_dir / "best_eval_map")
+    Image.fromarray(map_rgb(maps[-1])[::-1]).save(out_dir / "best_eval_map.png")
+    every = max(1, len(maps) // 150)
+    frames = [
+        render_frame(
+            plan,
+            maps[t],
+            poses[t + 1],
+            scans[t],
+            poses[: t + 2],
+            text=f"eval {row['episode']}  t={t + 1}",
+        )
+        for t in range(0, len(maps), every)
+    ]
+    save_animation(frames, out_dir / "best_eval.gif", fps=10)
 
 
 def train(cfg: DictConfig, out_dir: Path) -> dict:
@@ -107,7 +154,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     env = make_env(cfg, seed=seed, num_envs=int(cfg.train.num_envs))
     env.append_transform(InitTracker())
     single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
-    eval_env = make_env(single, seed=seed + 10_000)
+    eval_env = make_env(single, seed=seed + 10_000, emit_map=True)
     plan = env.base_env.plan
     terms = list(find_transform(env, Reward).terms)
     writer = EpisodeWriter(
@@ -207,7 +254,9 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     collector.shutdown()
     train_time = time.time() - t0
 
-    eval_rows = evaluate(agent.ema_policy, eval_env, int(budget.eval_episodes), writer, done_frames)
+    eval_rows = evaluate(
+        agent.ema_policy, eval_env, int(budget.eval_episodes), writer, done_frames, out_dir
+    )
     writer.close()
     save("latest.pt")
     final = float(np.mean([r["map_completeness"] for r in eval_rows])) if eval_rows else -1.0

@@ -42,7 +42,16 @@ def test_ddpg_smoke_every_reward(tmp_path, reward):
     assert summary["algo"] == "ddpg" and summary["frames"] >= 400
     assert summary["eval_episodes"] == 2
     assert all(abs(v) < 1e6 for v in summary["final_losses"].values())
-    assert (out / "latest.pt").is_file() and (out / "best.pt").is_file()
+    for name in (
+        "latest.pt",
+        "best.pt",
+        "eval_trajectories.csv",
+        "best_eval_map.png",
+        "best_eval_map.pgm",
+        "best_eval_map.yaml",
+        "best_eval.gif",
+    ):
+        assert (out / name).is_file(), name
     with open(out / "episodes.csv") as f:
         rows = list(csv.DictReader(f))
     header = list(rows[0])
