@@ -137,8 +137,8 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
     from torchrl.envs import InitTracker
 
-    from mapexplore.agents.ddpg import DDPGAgent, DDPGParams
-    from mapexplore.envs.factory import build_dataclass, find_transform, make_env
+    from mapexplore.agents import AGENTS
+    from mapexplore.envs.factory import ConfigError, build_dataclass, find_transform, make_env
     from mapexplore.records import EpisodeWriter
     from mapexplore.rewards import Reward
 
@@ -148,13 +148,17 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     np.random.seed(seed % 2**32)  # noqa: NPY002 - only libraries that use the global state
     device = pick_device(str(cfg.device))
     algo = OmegaConf.to_container(cfg.algo, resolve=True)
-    algo.pop("name", None)
-    params = build_dataclass(DDPGParams, algo, "algo")
+    name = algo.pop("name", None)
+    if name not in AGENTS:
+        raise ConfigError(f"algo.name: unknown agent {name!r}; known agents: {', '.join(AGENTS)}")
+    agent_cls, params_cls = AGENTS[name]
+    params = build_dataclass(params_cls, algo, "algo")
 
     env = make_env(cfg, seed=seed, num_envs=int(cfg.train.num_envs))
+    env = agent_cls.prepare_env(env, params)
     env.append_transform(InitTracker())
     single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
-    eval_env = make_env(single, seed=seed + 10_000, emit_map=True)
+    eval_env = agent_cls.prepare_env(make_env(single, seed=seed + 10_000, emit_map=True), params)
     plan = env.base_env.plan
     terms = list(find_transform(env, Reward).terms)
     writer = EpisodeWriter(
@@ -162,8 +166,8 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     )
 
     obs_dim = env.observation_spec["observation"].shape[-1]
-    agent = DDPGAgent(obs_dim, env.action_spec, params, device)
-    agent.actor.eval()
+    agent = agent_cls(obs_dim, env.action_spec, params, device)
+    agent.eval_policy.eval()
     frames = int(budget.frames)
     collector = Collector(
         env,
@@ -199,7 +203,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         n = data.numel()
         done_frames += n
         buffer.extend(data.reshape(-1).select(*KEEP))
-        agent.noise.step(n)
+        agent.noise_step(n)
         recent += writer.write_finished(data, "train", done_frames)
         recent = recent[-20:]
         if done_frames >= int(budget.init_random_frames) and len(buffer) >= params.batch_size:
@@ -216,7 +220,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         if done_frames >= next_eval:  # periodic noise-free evaluation, best checkpoint
             next_eval += int(budget.eval_every)
             rows = evaluate(
-                agent.ema_policy, eval_env, int(budget.eval_episodes_periodic), writer, done_frames
+                agent.eval_policy, eval_env, int(budget.eval_episodes_periodic), writer, done_frames
             )
             score = float(np.mean([r["map_completeness"] for r in rows])) if rows else -1.0
             log_scalars(
@@ -255,7 +259,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     train_time = time.time() - t0
 
     eval_rows = evaluate(
-        agent.ema_policy, eval_env, int(budget.eval_episodes), writer, done_frames, out_dir
+        agent.eval_policy, eval_env, int(budget.eval_episodes), writer, done_frames, out_dir
     )
     writer.close()
     save("latest.pt")
@@ -263,7 +267,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     if final > best:
         save("best.pt")
     summary = {
-        "algo": "ddpg",
+        "algo": name,
         "floorplan": plan.name,
         "frames": done_frames,
         "train_episodes": writer.count["train"],

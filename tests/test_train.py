@@ -35,11 +35,12 @@ def _train(tmp_path, *overrides):
     return out
 
 
+@pytest.mark.parametrize("algo", ["ddpg", "dqn"])
 @pytest.mark.parametrize("reward", REWARDS)
-def test_ddpg_smoke_every_reward(tmp_path, reward):
-    out = _train(tmp_path, f"reward={reward}")
+def test_smoke_every_algo_and_reward(tmp_path, algo, reward):
+    out = _train(tmp_path, f"algo={algo}", f"reward={reward}")
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["algo"] == "ddpg" and summary["frames"] >= 400
+    assert summary["algo"] == algo and summary["frames"] >= 400
     assert summary["eval_episodes"] == 2
     assert all(abs(v) < 1e6 for v in summary["final_losses"].values())
     for name in (
@@ -59,7 +60,7 @@ def test_ddpg_smoke_every_reward(tmp_path, reward):
     assert header[-len(TAIL_COLUMNS) :] == TAIL_COLUMNS
     assert "reward_map_completed" in header and "reward_crashed" in header
     phases = [r["phase"] for r in rows]
-    assert phases.count("eval") == 2 + 2  # one periodic (frames 200 and 400) per 200, + 2 final
+    assert phases.count("eval") == 2 + 2  # one periodic episode per 200 frames, + 2 final
     assert phases.count("train") >= 3
     for r in rows:
         assert 0.0 <= float(r["map_completeness"]) <= 1.0
@@ -172,3 +173,23 @@ def test_config_typos_are_rejected(tmp_path):
         )
         assert proc.returncode != 0
         assert message in proc.stderr + proc.stdout
+
+
+def test_discrete_actions_map_to_the_thesis_set():
+    import torch
+
+    from mapexplore.agents.dqn import DiscreteActions, action_table
+    from mapexplore.envs.factory import make_base_env
+
+    table = action_table(0.22, 1.4)
+    expected = torch.tensor([[v, w] for v in (0.0, 0.22) for w in (-1.4, 0.0, 1.4)])
+    torch.testing.assert_close(table, expected)
+    env = make_base_env("maze", start="entrance")
+    env.append_transform(DiscreteActions(table))
+    assert env.action_spec.shape == (6,)
+    td = env.reset()
+    td["action"] = torch.nn.functional.one_hot(torch.tensor(4), 6)  # (0.22, 0): straight on
+    for _ in range(5):
+        td = env.step(td)["next"]
+        td["action"] = torch.nn.functional.one_hot(torch.tensor(4), 6)
+    assert td["true_pose"][0] > 1.15 and abs(td["true_pose"][1] - 1.2) < 1e-3

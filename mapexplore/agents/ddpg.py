@@ -107,6 +107,8 @@ class CriticNet(_Flat):
 class DDPGAgent:
     """The actor, critic, loss, target updater, optimisers, exploration and EMA policy."""
 
+    name = "ddpg"
+
     def __init__(self, obs_dim: int, action_spec, params: DDPGParams, device: torch.device) -> None:
         self.params = params
         space = action_spec.space
