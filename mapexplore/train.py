@@ -159,6 +159,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     env.append_transform(InitTracker())
     single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
     eval_env = agent_cls.prepare_env(make_env(single, seed=seed + 10_000, emit_map=True), params)
+    eval_env.append_transform(InitTracker())  # recurrent policies read is_init
     plan = env.base_env.plan
     terms = list(find_transform(env, Reward).terms)
     writer = EpisodeWriter(
@@ -168,6 +169,18 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     obs_dim = env.observation_spec["observation"].shape[-1]
     agent = agent_cls(obs_dim, env.action_spec, params, device)
     agent.eval_policy.eval()
+    # recurrent agents also need their state, reset flags and trajectory ids in the buffer
+    agent_keys = (
+        "is_init",
+        ("next", "is_init"),
+        "recurrent_state_h",
+        "recurrent_state_c",
+        ("next", "recurrent_state_h"),
+        ("next", "recurrent_state_c"),
+        ("collector", "traj_ids"),
+        ("next", "truncated"),
+        "step_count",
+    )
     frames = int(budget.frames)
     collector = Collector(
         env,
@@ -177,10 +190,13 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         init_random_frames=int(budget.init_random_frames),
         device=device,
     )
-    buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(min(params.buffer_size, frames), device=device),
-        batch_size=params.batch_size,
-    )
+    size = min(params.buffer_size, frames)
+    if hasattr(agent, "make_buffer"):  # sequence replay for recurrent agents
+        buffer = agent.make_buffer(size, device)
+    else:
+        buffer = TensorDictReplayBuffer(
+            storage=LazyTensorStorage(size, device=device), batch_size=params.batch_size
+        )
     logger = make_logger(cfg, out_dir)
     done_frames, losses, recent = 0, {}, []
     next_eval, best = int(budget.eval_every), -1.0
@@ -202,7 +218,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     for data in collector:
         n = data.numel()
         done_frames += n
-        buffer.extend(data.reshape(-1).select(*KEEP))
+        buffer.extend(data.reshape(-1).select(*KEEP, *agent_keys, strict=False))
         agent.noise_step(n)
         recent += writer.write_finished(data, "train", done_frames)
         recent = recent[-20:]

@@ -35,7 +35,7 @@ def _train(tmp_path, *overrides):
     return out
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "dqn"])
+@pytest.mark.parametrize("algo", ["ddpg", "dqn", "drqn"])
 @pytest.mark.parametrize("reward", REWARDS)
 def test_smoke_every_algo_and_reward(tmp_path, algo, reward):
     out = _train(tmp_path, f"algo={algo}", f"reward={reward}")
