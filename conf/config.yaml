@@ -11,6 +11,7 @@ defaults:
   - _self_
 
 mode: rollout                  # rollout | train
+resume: false                  # train: continue from <run dir>/latest.pt if it exists
 seed: 0
 device: auto                   # auto | cpu | cuda
 train:

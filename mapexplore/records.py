@@ -62,6 +62,26 @@ class EpisodeWriter:
             self._csv.writeheader()
             self._file.flush()
 
+    def truncate(self, counts: dict[str, int]) -> None:
+        """Keep only the first ``counts[phase]`` rows of each phase (resuming a run from a
+        checkpoint drops the rows written after it, so none is lost or doubled)."""
+        self._file.close()
+        with open(self.path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        kept, seen = [], {"train": 0, "eval": 0}
+        for row in rows:
+            phase = row["phase"]
+            if seen.get(phase, 0) < counts.get(phase, 0):
+                kept.append(row)
+                seen[phase] = seen.get(phase, 0) + 1
+        with open(self.path, "w", newline="") as f:
+            out = csv.DictWriter(f, fieldnames=self.columns)
+            out.writeheader()
+            out.writerows(kept)
+        self.count = {"train": seen.get("train", 0), "eval": seen.get("eval", 0)}
+        self._file = open(self.path, "a", newline="")
+        self._csv = csv.DictWriter(self._file, fieldnames=self.columns)
+
     def start_name(self, start_id: int) -> str:
         return self.start_names[start_id] if 0 <= start_id < len(self.start_names) else "random"
 

@@ -131,6 +131,19 @@ def _save_best_episode(env, row: dict, traj, poses: np.ndarray, out_dir: Path) -
     save_animation(frames, out_dir / "best_eval.gif", fps=10)
 
 
+def check_checkpoint(state: dict, algo: str, obs_dim: int, path: Path) -> None:
+    """Refuse a checkpoint of another algorithm or observation layout, with a message."""
+    if state.get("algo") != algo:
+        raise TrainingError(
+            f"{path} is a {state.get('algo')!r} checkpoint; this run's algorithm is {algo!r}"
+        )
+    if state.get("obs_dim") != obs_dim:
+        raise TrainingError(
+            f"{path} was saved with a {state.get('obs_dim')}-dimensional observation; this "
+            f"run's is {obs_dim}-dimensional (features.parts / lidar_beams differ)"
+        )
+
+
 def train(cfg: DictConfig, out_dir: Path) -> dict:
     """Train the configured agent; return the summary written to ``summary.json``."""
     from torchrl.collectors import Collector
@@ -143,6 +156,9 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     from mapexplore.rewards import Reward
 
     out_dir.mkdir(parents=True, exist_ok=True)
+    if bool(cfg.get("resume", False)) and (out_dir / "summary.json").is_file():
+        log.info("%s already finished; nothing to resume", out_dir)
+        return json.loads((out_dir / "summary.json").read_text())
     seed, budget = int(cfg.seed), cfg.budget
     torch.manual_seed(seed)
     np.random.seed(seed % 2**32)  # noqa: NPY002 - only libraries that use the global state
@@ -182,14 +198,6 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         "step_count",
     )
     frames = int(budget.frames)
-    collector = Collector(
-        env,
-        agent.explore,
-        frames_per_batch=int(budget.frames_per_batch),
-        total_frames=frames,
-        init_random_frames=int(budget.init_random_frames),
-        device=device,
-    )
     size = min(params.buffer_size, frames)
     if hasattr(agent, "make_buffer"):  # sequence replay for recurrent agents
         buffer = agent.make_buffer(size, device)
@@ -201,20 +209,54 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     done_frames, losses, recent = 0, {}, []
     next_eval, best = int(budget.eval_every), -1.0
 
-    def save(name: str) -> None:
-        torch.save(
-            {
-                "algo": "ddpg",
-                "obs_dim": obs_dim,
-                "frames": done_frames,
-                "agent": agent.state_dict(),
-                "config": OmegaConf.to_container(cfg, resolve=True),
-            },
-            out_dir / name,
+    def save(path_name: str, full: bool = False) -> None:
+        """Write a checkpoint atomically; ``full`` adds what resuming needs."""
+        state = {
+            "algo": name,
+            "obs_dim": obs_dim,
+            "frames": done_frames,
+            "agent": agent.state_dict(),
+            "config": OmegaConf.to_container(cfg, resolve=True),
+        }
+        if full:
+            buffer.dumps(out_dir / "replay")
+            state.update(
+                episodes=dict(writer.count),
+                best=best,
+                next_eval=next_eval,
+                torch_rng=torch.get_rng_state(),
+                resume_seed=seed + done_frames,
+            )
+        tmp = out_dir / f".{path_name}.tmp"
+        torch.save(state, tmp)
+        tmp.replace(out_dir / path_name)
+
+    ckpt = out_dir / "latest.pt"
+    if bool(cfg.get("resume", False)) and ckpt.is_file():
+        state = torch.load(ckpt, weights_only=False)
+        check_checkpoint(state, name, obs_dim, ckpt)
+        if "episodes" not in state:
+            raise TrainingError(f"{ckpt} holds weights only; it cannot resume a run")
+        agent.load_state_dict(state["agent"])
+        buffer.loads(out_dir / "replay")
+        done_frames, best, next_eval = state["frames"], state["best"], state["next_eval"]
+        writer.truncate(state["episodes"])
+        torch.set_rng_state(state["torch_rng"])
+        env.set_seed(int(state["resume_seed"]))
+        log.info(
+            "resumed %s at frame %d (%d train episodes)", ckpt, done_frames, writer.count["train"]
         )
+    collector = Collector(
+        env,
+        agent.explore,
+        frames_per_batch=int(budget.frames_per_batch),
+        total_frames=max(frames - done_frames, 1),
+        init_random_frames=max(int(budget.init_random_frames) - done_frames, 0),
+        device=device,
+    )
 
     t0 = time.time()
-    bar = tqdm(total=frames, desc="train", unit="frame", dynamic_ncols=True)
+    bar = tqdm(total=frames, initial=done_frames, desc="train", unit="frame", dynamic_ncols=True)
     for data in collector:
         n = data.numel()
         done_frames += n
@@ -247,10 +289,10 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
                 },
                 done_frames,
             )
-            save("latest.pt")
             if score > best:
                 best = score
                 save("best.pt")
+            save("latest.pt", full=True)
         bar.update(n)
         log_scalars(
             logger,
@@ -278,10 +320,10 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         agent.eval_policy, eval_env, int(budget.eval_episodes), writer, done_frames, out_dir
     )
     writer.close()
-    save("latest.pt")
     final = float(np.mean([r["map_completeness"] for r in eval_rows])) if eval_rows else -1.0
     if final > best:
         save("best.pt")
+    save("latest.pt", full=True)
     summary = {
         "algo": name,
         "floorplan": plan.name,

@@ -193,3 +193,84 @@ def test_discrete_actions_map_to_the_thesis_set():
         td = env.step(td)["next"]
         td["action"] = torch.nn.functional.one_hot(torch.tensor(4), 6)
     assert td["true_pose"][0] > 1.15 and abs(td["true_pose"][1] - 1.2) < 1e-3
+
+
+def _rows(out):
+    with open(out / "episodes.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_kill_and_resume_keeps_episode_rows_continuous(tmp_path):
+    import time
+
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable,
+        "-m",
+        "mapexplore",
+        "mode=train",
+        "budget=smoke",
+        "device=cpu",
+        "budget.frames=1500",
+        "budget.eval_every=300",
+        "resume=true",
+        f"hydra.run.dir={out}",
+    ]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not (out / "latest.pt").is_file():
+        time.sleep(0.2)
+    time.sleep(1.5)  # past the checkpoint: rows are written that the resume must drop
+    proc.kill()
+    proc.wait()
+    assert (out / "latest.pt").is_file() and not (out / "summary.json").is_file()
+    before = len(_rows(out))
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "resumed" in done.stderr + done.stdout
+    rows = _rows(out)
+    for phase in ("train", "eval"):
+        idx = [int(r["episode"]) for r in rows if r["phase"] == phase]
+        assert idx == list(range(len(idx))), (phase, idx)  # continuous and unique
+    steps = [int(r["env_steps"]) for r in rows if r["phase"] == "train"]
+    assert steps == sorted(steps)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] >= 1500 and before > 0
+    # a finished run is not trained again
+    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "already finished" in again.stderr + again.stdout
+    assert len(_rows(out)) == len(rows)
+
+
+def test_checkpoint_of_another_layout_is_refused(tmp_path):
+    import shutil
+
+    from mapexplore.train import TrainingError, check_checkpoint
+
+    state = {"algo": "ddpg", "obs_dim": 87}
+    check_checkpoint(state, "ddpg", 87, tmp_path / "c.pt")  # a match passes
+    with pytest.raises(TrainingError, match="87-dimensional observation; this run's is 42"):
+        check_checkpoint(state, "ddpg", 42, tmp_path / "c.pt")
+    # end to end: a DDPG checkpoint offered to a DQN run
+    ddpg = _train(tmp_path / "a")
+    other = tmp_path / "b"
+    other.mkdir()
+    shutil.copy(ddpg / "latest.pt", other / "latest.pt")
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapexplore",
+            "mode=train",
+            "budget=smoke",
+            "algo=dqn",
+            "resume=true",
+            f"hydra.run.dir={other}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert "is a 'ddpg' checkpoint; this run's algorithm is 'dqn'" in proc.stderr + proc.stdout
+    assert "Traceback" not in proc.stderr

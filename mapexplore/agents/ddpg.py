@@ -138,9 +138,17 @@ class DDPGAgent:
         self.ema = AveragedModel(
             actor, multi_avg_fn=get_ema_multi_avg_fn(params.ema_decay), use_buffers=True
         )
-        self.ema_policy = TensorDictModule(
+        self.eval_policy = TensorDictModule(
             self.ema.module, in_keys=["observation"], out_keys=["action"]
         )
+
+    @staticmethod
+    def prepare_env(env, params: DDPGParams):
+        """DDPG acts on the env's continuous (v, ω) setpoints as they are."""
+        return env
+
+    def noise_step(self, frames: int) -> None:
+        self.noise.step(frames)
 
     def update(self, batch) -> dict[str, float]:
         """One gradient step of critic and actor, target soft update, EMA update."""
