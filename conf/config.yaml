@@ -10,7 +10,8 @@ defaults:
   - logger: csv
   - _self_
 
-mode: rollout                  # rollout | train
+mode: rollout                  # rollout | train | eval
+checkpoint: null               # eval: the latest.pt / best.pt to evaluate
 resume: false                  # train: continue from <run dir>/latest.pt if it exists
 seed: 0
 device: auto                   # auto | cpu | cuda

@@ -50,10 +50,14 @@ def _app(cfg: DictConfig) -> None:
             from mapexplore.train import train
 
             train(cfg, out_dir)
+        elif cfg.mode == "eval":
+            from mapexplore.train import evaluate_checkpoint
+
+            evaluate_checkpoint(cfg, out_dir)
         elif cfg.mode == "rollout":
             run(cfg, out_dir)
         else:
-            raise ConfigError(f"mode must be rollout or train, got {cfg.mode!r}")
+            raise ConfigError(f"mode must be rollout, train or eval, got {cfg.mode!r}")
     except (ConfigError, FloorPlanError, TrainingError) as exc:
         log.error("%s", exc)
         sys.exit(2)

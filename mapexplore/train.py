@@ -361,3 +361,68 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         summary["eval_map_completeness"],
     )
     return summary
+
+
+def evaluate_checkpoint(cfg: DictConfig, out_dir: Path) -> dict:
+    """``mode=eval checkpoint=PATH``: evaluate a saved policy on the configured plan and
+    starts (it may differ from the one it was trained on), noise-free."""
+    from torchrl.envs import InitTracker
+
+    from mapexplore.agents import AGENTS
+    from mapexplore.envs.factory import ConfigError, build_dataclass, find_transform, make_env
+    from mapexplore.records import EpisodeWriter
+    from mapexplore.rewards import Reward
+
+    path = cfg.get("checkpoint")
+    if not path:
+        raise ConfigError("mode=eval needs checkpoint=PATH (a latest.pt or best.pt of a run)")
+    path = Path(str(path)).expanduser()
+    if not path.is_file():
+        raise ConfigError(f"checkpoint={path}: no such file")
+    try:
+        state = torch.load(path, weights_only=False, map_location="cpu")
+        algo = dict(state["config"]["algo"])
+    except Exception as exc:  # a file that is not one of our checkpoints
+        raise TrainingError(f"{path} is not a mapexplore checkpoint ({exc})") from exc
+    name = algo.pop("name")
+    agent_cls, params_cls = AGENTS[name]
+    params = build_dataclass(params_cls, algo, "algo")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seed = int(cfg.seed)
+    single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
+    env = agent_cls.prepare_env(make_env(single, seed=seed, emit_map=True), params)
+    env.append_transform(InitTracker())
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    check_checkpoint(state, name, obs_dim, path)
+    agent = agent_cls(obs_dim, env.action_spec, params, pick_device("cpu"))
+    agent.load_state_dict(state["agent"])
+    plan = env.base_env.plan
+    writer = EpisodeWriter(
+        out_dir / "episodes.csv",
+        list(find_transform(env, Reward).terms),
+        plan.name,
+        [s.name for s in plan.starts],
+        seed,
+    )
+    rows = evaluate(
+        agent.eval_policy,
+        env,
+        int(cfg.budget.eval_episodes),
+        writer,
+        int(state.get("frames", 0)),
+        out_dir,
+    )
+    writer.close()
+    summary = {
+        "algo": name,
+        "checkpoint": str(path),
+        "floorplan": plan.name,
+        "eval_episodes": len(rows),
+        "eval_map_completeness": float(np.mean([r["map_completeness"] for r in rows])),
+        "eval_success_rate": float(np.mean([r["success"] for r in rows])),
+    }
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    log.info(
+        "evaluated %s on %s: completeness %.3f", path, plan.name, summary["eval_map_completeness"]
+    )
+    return summary

@@ -82,7 +82,7 @@ def test_bad_mode_is_a_clear_error(tmp_path):
         text=True,
     )
     assert proc.returncode == 2
-    assert "mode must be rollout or train" in proc.stderr + proc.stdout
+    assert "mode must be rollout, train or eval" in proc.stderr + proc.stdout
 
 
 def test_nan_loss_stops_with_a_message_and_a_checkpoint(tmp_path):
@@ -274,3 +274,41 @@ def test_checkpoint_of_another_layout_is_refused(tmp_path):
     assert proc.returncode == 2
     assert "is a 'ddpg' checkpoint; this run's algorithm is 'dqn'" in proc.stderr + proc.stdout
     assert "Traceback" not in proc.stderr
+
+
+def test_eval_a_checkpoint_on_a_plan_it_was_not_trained_on(tmp_path):
+    trained = _train(tmp_path / "a", "algo=dqn")
+    out = tmp_path / "b"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapexplore",
+            "mode=eval",
+            "budget=smoke",
+            "algo=dqn",
+            "env.floorplan=apartment",
+            "env.start=all",
+            f"checkpoint={trained / 'best.pt'}",
+            f"hydra.run.dir={out}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = _rows(out)
+    assert [r["phase"] for r in rows] == ["eval", "eval"]
+    assert {r["floorplan"] for r in rows} == {"apartment"}
+    assert [r["start"] for r in rows] == ["hallway", "bedroom1"]  # all starts, in order
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["algo"] == "dqn" and summary["eval_episodes"] == 2
+    missing = subprocess.run(
+        [sys.executable, "-m", "mapexplore", "mode=eval", f"hydra.run.dir={tmp_path / 'c'}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert missing.returncode == 2
+    assert "mode=eval needs checkpoint=PATH" in missing.stderr + missing.stdout
