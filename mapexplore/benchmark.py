@@ -9,7 +9,8 @@ can only slow a run down); ``*_median`` keys give the median. Keys: ``steps_per_
 robot), ``robot_steps_per_s_16`` (a natively batched env of 16),
 ``serial_robot_steps_per_s_16`` (16 single envs in a ``SerialEnv``, for comparison),
 ``base_steps_per_s_1`` (one robot without mapping) and ``us_per_robot_step`` for physics,
-lidar and mapping measured on their own.
+lidar and mapping measured on their own. With ``--train``: ``ddpg_updates_per_s`` (thesis
+DDPG, batch 64) and ``train_wall_s_per_10k_frames`` of a real training run.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import argparse
 import json
 import os
 import platform
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -85,6 +88,67 @@ def _best(measure, repeat: int) -> tuple[float, float]:
     return round(runs[-1], 1), round(runs[len(runs) // 2], 1)
 
 
+def training_figures(frames: int = 10_000, updates: int = 200) -> dict:
+    """DDPG (thesis preset) gradient updates per second on a random batch, and the wall time
+    of a real training run of ``frames`` env steps (``budget=short`` ratios, maze,
+    curiosity), with one torch thread."""
+    import tempfile
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from tensordict import TensorDict
+
+    from mapexplore.agents.ddpg import DDPGAgent, DDPGParams
+    from mapexplore.train import train
+
+    conf = Path(__file__).resolve().parents[1] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        cfg = compose(
+            "config",
+            overrides=[
+                "mode=train",
+                "logger=none",
+                "device=cpu",
+                f"budget.frames={frames}",
+                f"budget.eval_every={10 * frames}",
+                "budget.eval_episodes=1",
+            ],
+        )
+    env_spec = __import__("mapexplore.envs.factory", fromlist=["make_env"]).make_env(cfg)
+    obs_dim = env_spec.observation_spec["observation"].shape[-1]
+    agent = DDPGAgent(obs_dim, env_spec.action_spec, DDPGParams(), torch.device("cpu"))
+    b = 64
+    batch = TensorDict(
+        {
+            "observation": torch.randn(b, obs_dim),
+            "action": torch.rand(b, 2) * 0.2,
+            ("next", "observation"): torch.randn(b, obs_dim),
+            ("next", "reward"): torch.randn(b, 1),
+            ("next", "done"): torch.zeros(b, 1, dtype=torch.bool),
+            ("next", "terminated"): torch.zeros(b, 1, dtype=torch.bool),
+        },
+        batch_size=[b],
+    )
+    for _ in range(5):
+        agent.update(batch)
+    t0 = time.perf_counter()
+    for _ in range(updates):
+        agent.update(batch)
+    per_s = updates / (time.perf_counter() - t0)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        summary = train(cfg, Path(tmp))
+        wall = time.perf_counter() - t0
+    ratio = cfg.budget.updates_per_batch / cfg.budget.frames_per_batch
+    return {
+        "ddpg_updates_per_s": round(per_s, 1),
+        "train_frames": summary["frames"],
+        "train_updates_per_frame": ratio,
+        "train_wall_s": round(wall, 1),
+        "train_wall_s_per_10k_frames": round(wall * 10_000 / summary["frames"], 1),
+    }
+
+
 def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     from torchrl.envs import SerialEnv
 
@@ -125,8 +189,35 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=3000, help="steps for the 1-robot figure")
     parser.add_argument("--floorplan", default="apartment")
     parser.add_argument("--repeat", type=int, default=3, help="timed runs per figure")
+    parser.add_argument(
+        "--train", action="store_true", help="also time DDPG updates and a real training run"
+    )
+    parser.add_argument("--train-frames", type=int, default=10_000)
+    parser.add_argument("--train-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    print(json.dumps(run(args.steps, args.floorplan, args.repeat)))
+    if args.train_only:
+        _pin_one_core()
+        print(json.dumps(training_figures(args.train_frames)))
+        return
+    result = run(args.steps, args.floorplan, args.repeat)
+    if args.train:
+        # In a fresh process: after a SerialEnv has run, autograd in the same process was
+        # measured ~60x slower (48 -> 0.7 DDPG updates/s) with torch 2.13 / torchrl 0.15.
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mapexplore.benchmark",
+                "--train-only",
+                "--train-frames",
+                str(args.train_frames),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        result.update(json.loads(proc.stdout.strip().splitlines()[-1]))
+    print(json.dumps(result))
 
 
 if __name__ == "__main__":

@@ -127,3 +127,14 @@ def test_mp4(tmp_path, maze):
 
     with imageio.get_reader(path) as reader:
         assert sum(1 for _ in reader) == 6
+
+
+def test_benchmark_training_figures():
+    proc = subprocess.run(
+        [sys.executable, "-m", "mapexplore.benchmark", "--train-only", "--train-frames", "1200"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["ddpg_updates_per_s"] > 0 and result["train_frames"] >= 1200
+    assert result["train_wall_s_per_10k_frames"] > 0
