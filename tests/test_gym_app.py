@@ -132,7 +132,9 @@ def test_mp4(tmp_path, maze):
 def test_benchmark_training_figures():
     proc = subprocess.run(
         [sys.executable, "-m", "mapexplore.benchmark", "--train-only", "--train-frames", "1200"],
-        capture_output=True, text=True, timeout=600,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -68,7 +68,45 @@ class DQNParams:
     angular_k: float = 1.4
 
 
-class DQNAgent:
+class QLearner:
+    """What DQN and DRQN share: epsilon annealing, the update step and checkpoint state.
+
+    Subclasses set ``loss`` (a ``DQNLoss``), ``optim``, ``egreedy`` and ``target_updater``.
+    """
+
+    name = "q"
+
+    def _loss(self, batch) -> torch.Tensor:
+        return self.loss(batch)["loss"]
+
+    def noise_step(self, frames: int) -> None:
+        self.egreedy.step(frames)
+
+    def update(self, batch) -> dict[str, float]:
+        loss = self._loss(batch)
+        value = float(loss.detach())
+        if not math.isfinite(value):
+            raise FloatingPointError(f"non-finite {self.name.upper()} loss {value}")
+        self.optim.zero_grad()
+        loss.backward()
+        self.optim.step()
+        self.target_updater.step()
+        return {"loss_value": value}
+
+    def state_dict(self) -> dict:
+        return {
+            "loss": self.loss.state_dict(),
+            "optim": self.optim.state_dict(),
+            "egreedy": self.egreedy.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.optim.load_state_dict(state["optim"])
+        self.egreedy.load_state_dict(state["egreedy"])
+
+
+class DQNAgent(QLearner):
     """Q-network, epsilon-greedy exploration, loss, target updates and optimiser."""
 
     name = "dqn"
@@ -103,29 +141,3 @@ class DQNAgent:
         """Give the env the discrete action set."""
         env.append_transform(DiscreteActions(action_table(params.linear_k, params.angular_k)))
         return env
-
-    def noise_step(self, frames: int) -> None:
-        self.egreedy.step(frames)
-
-    def update(self, batch) -> dict[str, float]:
-        loss = self.loss(batch)["loss"]
-        value = float(loss.detach())
-        if not math.isfinite(value):
-            raise FloatingPointError(f"non-finite DQN loss {value}")
-        self.optim.zero_grad()
-        loss.backward()
-        self.optim.step()
-        self.target_updater.step()
-        return {"loss_value": value}
-
-    def state_dict(self) -> dict:
-        return {
-            "loss": self.loss.state_dict(),
-            "optim": self.optim.state_dict(),
-            "egreedy": self.egreedy.state_dict(),
-        }
-
-    def load_state_dict(self, state: dict) -> None:
-        self.loss.load_state_dict(state["loss"])
-        self.optim.load_state_dict(state["optim"])
-        self.egreedy.load_state_dict(state["egreedy"])

@@ -7,7 +7,6 @@ one trajectory, ``[batch, time]``) and ``DQNLoss`` on the LSTM in recurrent mode
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
@@ -17,7 +16,7 @@ from torchrl.data.replay_buffers import SliceSampler
 from torchrl.modules import MLP, EGreedyModule, LSTMModule, QValueModule, set_recurrent_mode
 from torchrl.objectives import DQNLoss, SoftUpdate
 
-from mapexplore.agents.dqn import DiscreteActions, action_table
+from mapexplore.agents.dqn import DiscreteActions, QLearner, action_table
 
 
 @dataclass(frozen=True)
@@ -39,7 +38,7 @@ class DRQNParams:
     angular_k: float = 1.4
 
 
-class DRQNAgent:
+class DRQNAgent(QLearner):
     """Recurrent Q-network, epsilon-greedy exploration, sequence loss, target updates."""
 
     name = "drqn"
@@ -121,29 +120,6 @@ class DRQNAgent:
             batch_size=p.batch_size * p.seq_len,
         )
 
-    def noise_step(self, frames: int) -> None:
-        self.egreedy.step(frames)
-
-    def update(self, batch) -> dict[str, float]:
+    def _loss(self, batch) -> torch.Tensor:
         with set_recurrent_mode(True):  # the LSTM runs over each [batch, time] sequence
-            loss = self.loss(batch)["loss"]
-        value = float(loss.detach())
-        if not math.isfinite(value):
-            raise FloatingPointError(f"non-finite DRQN loss {value}")
-        self.optim.zero_grad()
-        loss.backward()
-        self.optim.step()
-        self.target_updater.step()
-        return {"loss_value": value}
-
-    def state_dict(self) -> dict:
-        return {
-            "loss": self.loss.state_dict(),
-            "optim": self.optim.state_dict(),
-            "egreedy": self.egreedy.state_dict(),
-        }
-
-    def load_state_dict(self, state: dict) -> None:
-        self.loss.load_state_dict(state["loss"])
-        self.optim.load_state_dict(state["optim"])
-        self.egreedy.load_state_dict(state["egreedy"])
+            return self.loss(batch)["loss"]
