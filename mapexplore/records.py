@@ -12,7 +12,6 @@ import csv
 import time
 from pathlib import Path
 
-import torch
 from tensordict import TensorDictBase
 
 BASE_COLUMNS = [
@@ -123,7 +122,3 @@ class EpisodeWriter:
 
     def close(self) -> None:
         self._file.close()
-
-
-def as_int(x: torch.Tensor) -> int:
-    return int(x.reshape(-1)[0].item())

@@ -30,7 +30,6 @@ from mapexplore.floorplan.model import (
     Start,
     parse_plan_dict,
     parse_starts,
-    rasterise_walls,
 )
 
 PLANS_DIR = Path(__file__).parent / "plans"
@@ -260,4 +259,4 @@ def auto_starts(
     )
 
 
-__all__ = ["auto_starts", "builtin_names", "load_floorplan", "rasterise_walls"]
+__all__ = ["auto_starts", "builtin_names", "load_floorplan"]

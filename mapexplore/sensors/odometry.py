@@ -44,34 +44,6 @@ class OdometryParams:
         )
 
 
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to ``[-pi, pi)``."""
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
-def decompose(prev: np.ndarray, cur: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return ``(rot1, trans, rot2)`` taking poses ``prev`` to ``cur`` (both ``(n, 3)``)."""
-    dx, dy = cur[:, 0] - prev[:, 0], cur[:, 1] - prev[:, 1]
-    trans = np.hypot(dx, dy)
-    heading = np.where(trans > 1e-9, np.arctan2(dy, dx), prev[:, 2])
-    rot1 = wrap_angle(heading - prev[:, 2])
-    backwards = np.abs(rot1) > np.pi / 2  # reversing: a negative translation, small rot1
-    trans = np.where(backwards, -trans, trans)
-    rot1 = np.where(backwards, wrap_angle(rot1 - np.pi), rot1)
-    rot2 = wrap_angle(cur[:, 2] - prev[:, 2] - rot1)
-    return rot1, trans, rot2
-
-
-def compose(pose: np.ndarray, rot1: np.ndarray, trans: np.ndarray, rot2: np.ndarray) -> np.ndarray:
-    """Apply ``(rot1, trans, rot2)`` to ``pose`` ``(n, 3)``."""
-    heading = pose[:, 2] + rot1
-    out = np.empty_like(pose)
-    out[:, 0] = pose[:, 0] + trans * np.cos(heading)
-    out[:, 1] = pose[:, 1] + trans * np.sin(heading)
-    out[:, 2] = wrap_angle(heading + rot2)
-    return out
-
-
 @numba.njit(cache=True, nogil=True)
 def _integrate(pose, last, true, noise, a1, a2, a3, a4):  # pragma: no cover - compiled
     """In place: move ``pose`` by the noisy (rot1, trans, rot2) taking ``last`` to ``true``."""
