@@ -1,6 +1,7 @@
 # python -m mapexplore: the main job. mode=rollout (default) drives a scripted wall-avoiding
 # explorer through the plan and writes its map, trajectory and a GIF; mode=train trains the
-# agent of algo= on the budget of budget=.
+# agent of algo= on the budget of budget=; mode=eval evaluates checkpoint= (or algo=frontier)
+# on env.floorplan / eval.plans from eval.starts.
 defaults:
   - env: default
   - slam: ground_truth
@@ -17,6 +18,12 @@ seed: 0
 device: auto                   # auto | cpu | cuda
 train:
   num_envs: 4                  # robots per collector step
+eval:
+  starts: null                 # null: the run's env.start; all; a start name; a list; uniform; random
+  repeats: null                # episodes per start (null: budget.eval_episodes from one start, else 1)
+  gif: best                    # none | best | all (a GIF per episode)
+  plans: []                    # mode=eval: the plans to evaluate on (default env.floorplan);
+                               # mode=train: after the final evaluation, also on these (transfer)
 episode:
   max_steps: ${budget.max_steps}  # T: truncation (thesis: 1000)
   completeness_threshold: 0.93 # C: success and termination

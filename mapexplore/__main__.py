@@ -51,9 +51,9 @@ def _app(cfg: DictConfig) -> None:
 
             train(cfg, out_dir)
         elif cfg.mode == "eval":
-            from mapexplore.train import evaluate_checkpoint
+            from mapexplore.evaluation import evaluate_run
 
-            evaluate_checkpoint(cfg, out_dir)
+            evaluate_run(cfg, out_dir)
         elif cfg.mode == "rollout":
             run(cfg, out_dir)
         else:

@@ -81,11 +81,21 @@ class EpisodeWriter:
         self._file = open(self.path, "a", newline="")
         self._csv = csv.DictWriter(self._file, fieldnames=self.columns)
 
+    def set_plan(self, floorplan: str, start_names: list[str]) -> None:
+        """Rows from now on are measured on ``floorplan`` (transfer evaluation)."""
+        self.floorplan, self.start_names = floorplan, list(start_names)
+
     def start_name(self, start_id: int) -> str:
         return self.start_names[start_id] if 0 <= start_id < len(self.start_names) else "random"
 
-    def write_finished(self, data: TensorDictBase, phase: str, env_steps: int) -> list[dict]:
-        """Write a row for every step of ``data`` that ended an episode; return the rows."""
+    def write_finished(
+        self, data: TensorDictBase, phase: str, env_steps: int, end_reason: str | None = None
+    ) -> list[dict]:
+        """Write a row for every step of ``data`` that ended an episode; return the rows.
+
+        ``end_reason`` overrides the reason read from the episode (``success`` or
+        ``truncated``) for a policy that stopped it itself (``no_frontier``).
+        """
         done = data.get(("next", "done")).reshape(-1)
         if not done.any():
             return []
@@ -100,7 +110,7 @@ class EpisodeWriter:
                 "env_steps": env_steps,
                 "map_completeness": round(float(ep["map_completeness"].item()), 6),
                 "success": int(success),
-                "end_reason": "success" if success else "truncated",
+                "end_reason": end_reason or ("success" if success else "truncated"),
                 "reward": round(float(ep["reward"].item()), 6),
                 **{
                     f"reward_{t}": round(float(ep[f"reward_{t}"].item()), 6)

@@ -67,70 +67,6 @@ def log_scalars(logger, values: dict[str, float], step: int) -> None:
             logger.log_scalar(key, float(value), step=step)
 
 
-def evaluate(
-    policy, env, episodes: int, writer, env_steps: int, out_dir: Path | None = None
-) -> list[dict]:
-    """Run ``episodes`` noise-free episodes of ``policy`` in ``env``; write and return rows.
-
-    With ``out_dir`` (the final evaluation) also write ``eval_trajectories.csv`` (every
-    episode's true poses) and, for the best episode (highest completeness, then shortest
-    path), its final SLAM map (``best_eval_map.png`` and ROS ``.pgm``/``.yaml``) and a GIF;
-    ``env`` must then emit the map (``make_env(..., emit_map=True)``).
-    """
-    from torchrl.envs import StepCounter
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-    from mapexplore.envs.factory import find_transform
-
-    rows, best, lines = [], None, ["episode,t,x,y,yaw"]
-    max_steps = int(find_transform(env, StepCounter).max_steps)
-    policy.eval()
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(episodes):
-            traj = env.rollout(max_steps + 1, policy, break_when_any_done=True)
-            new = writer.write_finished(traj, "eval", env_steps)
-            rows += new
-            if out_dir is None or not new:
-                continue
-            row = new[-1]
-            poses = torch.cat([traj["true_pose"][:1], traj["next", "true_pose"]]).numpy()
-            lines += [
-                f"{row['episode']},{t},{x:.4f},{y:.4f},{a:.4f}" for t, (x, y, a) in enumerate(poses)
-            ]
-            key = (row["map_completeness"], -row["trajectory_length_m"])
-            if best is None or key > best[0]:
-                best = (key, row, traj, poses)
-    if out_dir is not None and best is not None:
-        (out_dir / "eval_trajectories.csv").write_text("\n".join(lines) + "\n")
-        _save_best_episode(env, best[1], best[2], best[3], out_dir)
-    return rows
-
-
-def _save_best_episode(env, row: dict, traj, poses: np.ndarray, out_dir: Path) -> None:
-    from PIL import Image
-
-    from mapexplore.render import map_rgb, render_frame, save_animation
-    from mapexplore.slam.grid import save_ros_map
-
-    plan = env.base_env.plan
-    maps, scans = traj["next", "slam_map"].numpy(), traj["next", "scan"].numpy()
-    save_ros_map(maps[-1], plan.grid, out_dir / "best_eval_map")
-    Image.fromarray(map_rgb(maps[-1])[::-1]).save(out_dir / "best_eval_map.png")
-    every = max(1, len(maps) // 150)
-    frames = [
-        render_frame(
-            plan,
-            maps[t],
-            poses[t + 1],
-            scans[t],
-            poses[: t + 2],
-            text=f"eval {row['episode']}  t={t + 1}",
-        )
-        for t in range(0, len(maps), every)
-    ]
-    save_animation(frames, out_dir / "best_eval.gif", fps=10)
-
-
 def check_checkpoint(state: dict, algo: str, obs_dim: int, path: Path) -> None:
     """Refuse a checkpoint of another algorithm or observation layout, with a message."""
     if state.get("algo") != algo:
@@ -152,6 +88,13 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
 
     from mapexplore.agents import AGENTS
     from mapexplore.envs.factory import ConfigError, build_dataclass, find_transform, make_env
+    from mapexplore.evaluation import (
+        AgentPolicy,
+        eval_plans,
+        evaluate,
+        evaluate_on,
+        finish_evaluation,
+    )
     from mapexplore.records import EpisodeWriter
     from mapexplore.rewards import Reward
 
@@ -159,6 +102,8 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     if bool(cfg.get("resume", False)) and (out_dir / "summary.json").is_file():
         log.info("%s already finished; nothing to resume", out_dir)
         return json.loads((out_dir / "summary.json").read_text())
+    if cfg.algo.get("name") == "frontier":  # nothing to learn: the train-then-evaluate job
+        return _frontier_job(cfg, out_dir)
     seed, budget = int(cfg.seed), cfg.budget
     torch.manual_seed(seed)
     np.random.seed(seed % 2**32)  # noqa: NPY002 - only libraries that use the global state
@@ -316,14 +261,27 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     collector.shutdown()
     train_time = time.time() - t0
 
+    gif = str((cfg.get("eval") or {}).get("gif", "best"))
     eval_rows = evaluate(
-        agent.eval_policy, eval_env, int(budget.eval_episodes), writer, done_frames, out_dir
+        agent.eval_policy,
+        eval_env,
+        int(budget.eval_episodes),
+        writer,
+        done_frames,
+        out_dir,
+        gif=gif,
     )
-    writer.close()
     final = float(np.mean([r["map_completeness"] for r in eval_rows])) if eval_rows else -1.0
     if final > best:
         save("best.pt")
     save("latest.pt", full=True)
+    source = AgentPolicy(agent_cls, params, agent, obs_dim, out_dir / "latest.pt")
+    transfer = []
+    for other in eval_plans(cfg):  # transfer: the same policy on other plans and starts
+        transfer += evaluate_on(cfg, source, writer, done_frames, out_dir, plan=other)
+    writer.close()
+    if transfer:
+        finish_evaluation(transfer, {"algo": name}, out_dir)
     summary = {
         "algo": name,
         "floorplan": plan.name,
@@ -338,6 +296,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         if eval_rows
         else None,
         "final_losses": losses,
+        "transfer": _per_plan(transfer),
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     log_scalars(
@@ -363,66 +322,57 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     return summary
 
 
-def evaluate_checkpoint(cfg: DictConfig, out_dir: Path) -> dict:
-    """``mode=eval checkpoint=PATH``: evaluate a saved policy on the configured plan and
-    starts (it may differ from the one it was trained on), noise-free."""
-    from torchrl.envs import InitTracker
+def _per_plan(rows: list[dict]) -> dict:
+    """``{plan: {episodes, map_completeness, success_rate}}`` of evaluation rows."""
+    out = {}
+    for plan in dict.fromkeys(r["floorplan"] for r in rows):
+        mine = [r for r in rows if r["floorplan"] == plan]
+        out[plan] = {
+            "episodes": len(mine),
+            "map_completeness": float(np.mean([r["map_completeness"] for r in mine])),
+            "success_rate": float(np.mean([r["success"] for r in mine])),
+        }
+    return out
 
-    from mapexplore.agents import AGENTS
-    from mapexplore.envs.factory import ConfigError, build_dataclass, find_transform, make_env
+
+def _frontier_job(cfg: DictConfig, out_dir: Path) -> dict:
+    """``algo=frontier`` in a training job: the thesis's final evaluation (training start,
+    ``budget.eval_episodes``) plus any ``eval.plans``, so sweeps can mix it with agents."""
+    from mapexplore.envs.factory import find_transform
+    from mapexplore.evaluation import FrontierPolicy, eval_plans, evaluate_on, finish_evaluation
     from mapexplore.records import EpisodeWriter
     from mapexplore.rewards import Reward
 
-    path = cfg.get("checkpoint")
-    if not path:
-        raise ConfigError("mode=eval needs checkpoint=PATH (a latest.pt or best.pt of a run)")
-    path = Path(str(path)).expanduser()
-    if not path.is_file():
-        raise ConfigError(f"checkpoint={path}: no such file")
-    try:
-        state = torch.load(path, weights_only=False, map_location="cpu")
-        algo = dict(state["config"]["algo"])
-    except Exception as exc:  # a file that is not one of our checkpoints
-        raise TrainingError(f"{path} is not a mapexplore checkpoint ({exc})") from exc
-    name = algo.pop("name")
-    agent_cls, params_cls = AGENTS[name]
-    params = build_dataclass(params_cls, algo, "algo")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    seed = int(cfg.seed)
-    single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
-    env = agent_cls.prepare_env(make_env(single, seed=seed, emit_map=True), params)
-    env.append_transform(InitTracker())
-    obs_dim = env.observation_spec["observation"].shape[-1]
-    check_checkpoint(state, name, obs_dim, path)
-    agent = agent_cls(obs_dim, env.action_spec, params, pick_device("cpu"))
-    agent.load_state_dict(state["agent"])
+    source = FrontierPolicy()
+    plan_name = str(cfg.env.floorplan)
+    thesis = OmegaConf.merge(cfg, {"eval": {"starts": None, "repeats": None}})
+    env, _ = source.make(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), 0)
     plan = env.base_env.plan
     writer = EpisodeWriter(
         out_dir / "episodes.csv",
         list(find_transform(env, Reward).terms),
         plan.name,
         [s.name for s in plan.starts],
-        seed,
+        int(cfg.seed),
     )
-    rows = evaluate(
-        agent.eval_policy,
-        env,
-        int(cfg.budget.eval_episodes),
-        writer,
-        int(state.get("frames", 0)),
-        out_dir,
-    )
+    rows = evaluate_on(thesis, source, writer, 0, out_dir, plan=plan_name)
+    transfer = []
+    for other in eval_plans(cfg):
+        transfer += evaluate_on(cfg, source, writer, 0, out_dir, plan=other)
     writer.close()
+    if transfer:
+        finish_evaluation(transfer, {"algo": "frontier"}, out_dir)
     summary = {
-        "algo": name,
-        "checkpoint": str(path),
+        "algo": "frontier",
         "floorplan": plan.name,
+        "frames": 0,
+        "train_episodes": 0,
+        "train_time_s": 0.0,
         "eval_episodes": len(rows),
         "eval_map_completeness": float(np.mean([r["map_completeness"] for r in rows])),
         "eval_success_rate": float(np.mean([r["success"] for r in rows])),
+        "transfer": _per_plan(transfer),
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    log.info(
-        "evaluated %s on %s: completeness %.3f", path, plan.name, summary["eval_map_completeness"]
-    )
+    log.info("frontier on %s: eval completeness %.3f", plan.name, summary["eval_map_completeness"])
     return summary

@@ -277,7 +277,7 @@ def test_checkpoint_of_another_layout_is_refused(tmp_path):
 
 
 def test_eval_a_checkpoint_on_a_plan_it_was_not_trained_on(tmp_path):
-    trained = _train(tmp_path / "a", "algo=dqn")
+    trained = _train(tmp_path / "a", "algo=ddpg")
     out = tmp_path / "b"
     proc = subprocess.run(
         [
@@ -286,9 +286,9 @@ def test_eval_a_checkpoint_on_a_plan_it_was_not_trained_on(tmp_path):
             "mapexplore",
             "mode=eval",
             "budget=smoke",
-            "algo=dqn",
             "env.floorplan=apartment",
-            "env.start=all",
+            "eval.starts=[hallway,living]",
+            "eval.repeats=2",
             f"checkpoint={trained / 'best.pt'}",
             f"hydra.run.dir={out}",
         ],
@@ -299,11 +299,16 @@ def test_eval_a_checkpoint_on_a_plan_it_was_not_trained_on(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     rows = _rows(out)
-    assert [r["phase"] for r in rows] == ["eval", "eval"]
-    assert {r["floorplan"] for r in rows} == {"apartment"}
-    assert [r["start"] for r in rows] == ["hallway", "bedroom1"]  # all starts, in order
+    assert [r["phase"] for r in rows] == ["eval"] * 4
+    assert {r["floorplan"] for r in rows} == {"apartment"}  # trained on maze
+    assert [r["start"] for r in rows] == ["hallway", "living"] * 2  # starts cycled, repeated
+    assert {r["end_reason"] for r in rows} <= {"success", "truncated"}
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["algo"] == "dqn" and summary["eval_episodes"] == 2
+    assert summary["algo"] == "ddpg" and summary["eval_episodes"] == 4
+    with open(out / "eval_summary.csv") as f:
+        table = list(csv.DictReader(f))
+    assert [(t["start"], t["episodes"]) for t in table] == [("hallway", "2"), ("living", "2")]
+    assert "hallway" in proc.stderr + proc.stdout  # the per-start table is printed
     missing = subprocess.run(
         [sys.executable, "-m", "mapexplore", "mode=eval", f"hydra.run.dir={tmp_path / 'c'}"],
         cwd=ROOT,
@@ -312,3 +317,20 @@ def test_eval_a_checkpoint_on_a_plan_it_was_not_trained_on(tmp_path):
     )
     assert missing.returncode == 2
     assert "mode=eval needs checkpoint=PATH" in missing.stderr + missing.stdout
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "frontier"])
+def test_train_then_evaluate_transfer_in_one_job(tmp_path, algo):
+    out = _train(tmp_path, f"algo={algo}", "eval.plans=[apartment2]", "eval.starts=all")
+    rows = _rows(out)
+    evals = [r for r in rows if r["phase"] == "eval"]
+    final = [r for r in evals if r["floorplan"] == "maze"]
+    transfer = [r for r in evals if r["floorplan"] == "apartment2"]
+    assert len(final) >= 2 and {r["start"] for r in final} == {"entrance"}  # training start
+    assert [r["start"] for r in transfer] == ["entry", "bedroom", "kitchen", "bathroom"]
+    assert [int(r["episode"]) for r in evals] == list(range(len(evals)))  # one index sequence
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["transfer"]["apartment2"]["episodes"] == 4
+    assert (out / "eval_summary.csv").is_file()
+    if algo == "frontier":
+        assert not any(r["phase"] == "train" for r in rows) and summary["frames"] == 0
