@@ -12,6 +12,9 @@ defaults:
   - _self_
 
 mode: rollout                  # rollout | train | eval
+study: null                    # set by conf/experiment/*: names the sweep directory
+dry_run: false                 # multirun: list the jobs (and write sweep_index.csv), run none
+threads: null                  # torch threads per job (null: all cores, shared among parallel jobs)
 checkpoint: null               # eval: the latest.pt / best.pt to evaluate
 resume: false                  # train: continue from <run dir>/latest.pt if it exists
 seed: 0
@@ -43,7 +46,13 @@ hydra:
   run:
     dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
-    dir: runs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${hydra.job.num}
+    dir: ${sweep_dir:${study},${budget.name}}
+    subdir: ${sweep_subdir:${study},${hydra.job.num},${hydra.job.override_dirname}}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [experiment, budget, dry_run, threads, resume]
+  callbacks:
+    sweep_index:
+      _target_: mapexplore.sweeps.SweepIndex

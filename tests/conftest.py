@@ -42,3 +42,27 @@ def write_pgm(path: Path, img: np.ndarray) -> Path:
         f.write(f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode())
         f.write(img.astype(np.uint8).tobytes())
     return path
+
+
+def run_app(*args: str, timeout: float = 900, env: dict | None = None):
+    """``python -m mapexplore ARGS`` in the repository; returns the CompletedProcess."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "mapexplore", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+@pytest.fixture(scope="session")
+def smoke_sweep(tmp_path_factory):
+    """The CI smoke sweep (``+experiment=smoke -m``), run once per test session."""
+    out = tmp_path_factory.mktemp("sweeps") / "smoke"
+    proc = run_app("+experiment=smoke", f"hydra.sweep.dir={out}", "-m")
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return out

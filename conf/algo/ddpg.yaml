@@ -12,3 +12,4 @@ ou_theta: 0.15
 ou_sigma: 0.2
 ou_annealing_steps: 100000
 reverse: false          # allow negative linear speed (thesis §5.5.1, fix 1)
+min_linear: 0.1         # m/s: the thesis's slowest forward speed (ignored with reverse)

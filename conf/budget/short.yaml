@@ -1,4 +1,5 @@
 # Minutes on a laptop.
+name: short
 frames: 20000
 init_random_frames: 1000
 frames_per_batch: 100

@@ -1,4 +1,5 @@
 # A few hundred frames: for tests and CI.
+name: smoke
 frames: 400
 init_random_frames: 100
 frames_per_batch: 48

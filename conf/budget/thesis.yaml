@@ -1,4 +1,5 @@
 # The thesis's step counts (up to ~400k actions per run, T = 1000).
+name: thesis
 frames: 400000
 init_random_frames: 5000
 frames_per_batch: 200

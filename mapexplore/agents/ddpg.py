@@ -7,7 +7,7 @@ turn rate, scaled to the robot's limits; the critic takes the action at its seco
 has a linear output. ``DDPGLoss`` with target networks updated by ``SoftUpdate`` (τ = 1e-3),
 Ornstein-Uhlenbeck exploration noise (``OrnsteinUhlenbeckProcessModule``), and an exponential
 moving average of the actor's parameters (eq. 4.13, ``torch.optim.swa_utils``) that is the
-policy evaluated and saved.
+policy evaluated and saved. The agent acts in a normalised action space (``prepare_env``).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+from torchrl.data import Bounded
 from torchrl.modules import OrnsteinUhlenbeckProcessModule, ValueOperator
 from torchrl.objectives import DDPGLoss, SoftUpdate
 
@@ -39,6 +40,7 @@ class DDPGParams:
     ou_sigma: float = 0.2
     ou_annealing_steps: int = 100_000
     reverse: bool = False
+    min_linear: float = 0.1
 
 
 def _init_uniform(module: nn.Module, bound: float) -> None:
@@ -111,8 +113,9 @@ class DDPGAgent:
 
     def __init__(self, obs_dim: int, action_spec, params: DDPGParams, device: torch.device) -> None:
         self.params = params
-        space = action_spec.space
-        low, high = space.low.reshape(-1, 2)[0], space.high.reshape(-1, 2)[0]
+        # the policy's own action space (prepare_env): [-1, 1] on both axes
+        unit = Bounded(-1.0, 1.0, (2,), device=device)
+        low, high = unit.space.low, unit.space.high
         actor = ActorNet(obs_dim, low, high, params.hidden, params.reverse).to(device)
         critic = CriticNet(obs_dim, params.hidden).to(device)
         self.actor = TensorDictModule(actor, in_keys=["observation"], out_keys=["action"])
@@ -128,7 +131,7 @@ class DDPGAgent:
             self.loss.value_network_params.parameters(), lr=params.critic_lr, fused=True
         )
         self.noise = OrnsteinUhlenbeckProcessModule(
-            spec=action_spec.clone(),
+            spec=Bounded(-1.0, 1.0, action_spec.shape, device=device),
             theta=params.ou_theta,
             sigma=params.ou_sigma,
             annealing_num_steps=params.ou_annealing_steps,
@@ -144,7 +147,18 @@ class DDPGAgent:
 
     @staticmethod
     def prepare_env(env, params: DDPGParams):
-        """DDPG acts on the env's continuous (v, ω) setpoints as they are."""
+        """DDPG acts in ``[-1, 1]^2``, which TorchRL's ``ActionScaling`` maps onto
+        ``[min_linear, max_linear] x [-max_angular, max_angular]`` (thesis: forward only, at
+        least 0.1 m/s; with ``reverse`` the full ``[-max_linear, max_linear]``). So the OU
+        noise's sigma is the same share of each action's range (as in Lillicrap et al.
+        2015), not 0.2 m/s of a 0.22 m/s range and 0.2 rad/s of a 5.7 rad/s one."""
+        from torchrl.envs.transforms import ActionScaling
+
+        space = env.action_spec.space
+        low, high = space.low.clone(), space.high.clone()
+        if not params.reverse:
+            low[..., 0] = torch.clamp(low[..., 0], min=params.min_linear)
+        env.append_transform(ActionScaling(loc=(high + low) / 2, scale=(high - low) / 2))
         return env
 
     def noise_step(self, frames: int) -> None:

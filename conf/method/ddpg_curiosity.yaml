@@ -1,0 +1,5 @@
+# @package _global_
+# DDPG with the curiosity reward: one arm of a study (conf/experiment/*).
+defaults:
+  - override /algo: ddpg
+  - override /reward: curiosity
