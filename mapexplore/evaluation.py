@@ -67,11 +67,13 @@ def evaluate(
     out_dir: Path | None = None,
     gif: str = "best",
     tag: str = "",
+    eval_set: str = "final",
 ) -> list[dict]:
     """Run ``episodes`` noise-free episodes of ``policy`` in ``env``; write and return rows.
 
-    With ``out_dir`` also append every episode's true poses to ``eval_trajectories.csv``
-    (columns ``floorplan, start, episode, t, x, y, yaw``) and save the best episode's
+    With ``out_dir`` also append every episode's true poses and map completeness to
+    ``eval_trajectories.csv`` (columns ``floorplan, start, episode, t, x, y, yaw,
+    map_completeness``) and save the best episode's
     (highest completeness, then shortest path) final SLAM map as
     ``best_eval_map<tag>.png`` plus ROS ``.pgm``/``.yaml``; ``gif`` is ``"best"`` (that
     episode's GIF), ``"all"`` (one per episode) or ``"none"``. ``env`` must then emit the
@@ -83,6 +85,7 @@ def evaluate(
     from mapexplore.envs.factory import find_transform
 
     rows, best, lines = [], None, []
+    writer.eval_set = eval_set
     max_steps = int(find_transform(env, StepCounter).max_steps)
     if hasattr(policy, "eval"):
         policy.eval()
@@ -95,9 +98,13 @@ def evaluate(
                 continue
             row = new[-1]
             poses = torch.cat([traj["true_pose"][:1], traj["next", "true_pose"]]).numpy()
+            comp = torch.cat(
+                [traj["map_completeness"][:1], traj["next", "map_completeness"]]
+            ).reshape(-1)
             lines += [
-                f"{row['floorplan']},{row['start']},{row['episode']},{t},{x:.4f},{y:.4f},{a:.4f}"
-                for t, (x, y, a) in enumerate(poses)
+                f"{row['floorplan']},{row['start']},{row['episode']},{t},"
+                f"{x:.4f},{y:.4f},{a:.4f},{c:.5f}"
+                for t, ((x, y, a), c) in enumerate(zip(poses, comp.tolist(), strict=True))
             ]
             if gif == "all":
                 save_gif(env, row, traj, poses, out_dir / f"eval_{row['episode']:04d}.gif")
@@ -106,7 +113,7 @@ def evaluate(
                 best = (key, row, traj, poses)
     if out_dir is not None and best is not None:
         path = out_dir / "eval_trajectories.csv"
-        header = [] if path.exists() else ["floorplan,start,episode,t,x,y,yaw"]
+        header = [] if path.exists() else ["floorplan,start,episode,t,x,y,yaw,map_completeness"]
         with open(path, "a") as f:
             f.write("\n".join(header + lines) + "\n")
         _, row, traj, poses = best
@@ -268,7 +275,13 @@ def load_policy(cfg: DictConfig) -> tuple[object, dict, int]:
 
 
 def evaluate_on(
-    cfg: DictConfig, source, writer, env_steps: int, out_dir: Path, plan: str | None = None
+    cfg: DictConfig,
+    source,
+    writer,
+    env_steps: int,
+    out_dir: Path,
+    plan: str | None = None,
+    eval_set: str = "transfer",
 ) -> list[dict]:
     """Evaluate ``source`` (:class:`AgentPolicy` or :class:`FrontierPolicy`) on ``plan``
     (default ``env.floorplan``) from ``eval.starts`` x ``eval.repeats``; rows are tagged
@@ -284,7 +297,9 @@ def evaluate_on(
     writer.set_plan(env.base_env.plan.name, [s.name for s in env.base_env.plan.starts])
     gif = str((cfg.get("eval") or {}).get("gif", "best"))
     tag = "" if plan == str(cfg.env.floorplan) else f"_{env.base_env.plan.name}"
-    return evaluate(policy, env, episodes, writer, env_steps, out_dir, gif=gif, tag=tag)
+    return evaluate(
+        policy, env, episodes, writer, env_steps, out_dir, gif=gif, tag=tag, eval_set=eval_set
+    )
 
 
 def eval_plans(cfg: DictConfig) -> list[str]:
@@ -335,7 +350,7 @@ def evaluate_run(cfg: DictConfig, out_dir: Path) -> dict:
     )
     rows = []
     for name in eval_plans(cfg) or [str(cfg.env.floorplan)]:
-        rows += evaluate_on(cfg, source, writer, frames, out_dir, plan=name)
+        rows += evaluate_on(cfg, source, writer, frames, out_dir, plan=name, eval_set="final")
     writer.close()
     return finish_evaluation(rows, info, out_dir)
 

@@ -3,7 +3,9 @@
 Columns: ``phase`` (train/eval), ``episode``, ``env_steps`` (training frames so far),
 ``map_completeness`` (fraction), ``success``, ``end_reason``, ``reward``, one
 ``reward_<term>`` per reward term, ``crash_steps``, ``trajectory_length_m``, ``actions``,
-``floorplan``, ``start``, ``seed``, ``wall_time_s``.
+``floorplan``, ``start``, ``seed``, ``wall_time_s``, ``eval_set`` (eval rows: ``periodic``
+during training, ``final`` for the thesis's final test from the training start, ``transfer``
+for ``eval.plans``; empty for train rows).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ TAIL_COLUMNS = [
     "start",
     "seed",
     "wall_time_s",
+    "eval_set",
 ]
 
 
@@ -54,6 +57,7 @@ class EpisodeWriter:
         self.start_names, self.seed = list(start_names), seed
         self.t0 = time.time()
         self.count = {"train": 0, "eval": 0}
+        self.eval_set = "final"  # what the next eval rows are (set by the evaluation)
         new = not self.path.exists()
         self._file = open(self.path, "a", newline="")
         self._csv = csv.DictWriter(self._file, fieldnames=self.columns)
@@ -123,6 +127,7 @@ class EpisodeWriter:
                 "start": self.start_name(int(nxt[i].get("start_id").item())),
                 "seed": self.seed,
                 "wall_time_s": round(time.time() - self.t0, 2),
+                "eval_set": self.eval_set if phase == "eval" else "",
             }
             self.count[phase] += 1
             self._csv.writerow(row)

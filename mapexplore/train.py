@@ -223,7 +223,12 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         if done_frames >= next_eval:  # periodic noise-free evaluation, best checkpoint
             next_eval += int(budget.eval_every)
             rows = evaluate(
-                agent.eval_policy, eval_env, int(budget.eval_episodes_periodic), writer, done_frames
+                agent.eval_policy,
+                eval_env,
+                int(budget.eval_episodes_periodic),
+                writer,
+                done_frames,
+                eval_set="periodic",
             )
             score = float(np.mean([r["map_completeness"] for r in rows])) if rows else -1.0
             log_scalars(
@@ -355,7 +360,7 @@ def _frontier_job(cfg: DictConfig, out_dir: Path) -> dict:
         [s.name for s in plan.starts],
         int(cfg.seed),
     )
-    rows = evaluate_on(thesis, source, writer, 0, out_dir, plan=plan_name)
+    rows = evaluate_on(thesis, source, writer, 0, out_dir, plan=plan_name, eval_set="final")
     transfer = []
     for other in eval_plans(cfg):
         transfer += evaluate_on(cfg, source, writer, 0, out_dir, plan=other)

@@ -154,7 +154,7 @@ def test_frontier_maps_every_builtin_plan_from_every_start(tmp_path):
     assert len(table) == 12 and all(float(t["success_rate"]) == 1.0 for t in table)
     with open(tmp_path / "eval_trajectories.csv") as f:
         header = f.readline().strip()
-    assert header == "floorplan,start,episode,t,x,y,yaw"
+    assert header == "floorplan,start,episode,t,x,y,yaw,map_completeness"
     assert (tmp_path / "best_eval_map_apartment.pgm").is_file()
 
 

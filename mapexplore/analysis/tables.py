@@ -1,0 +1,244 @@
+"""The thesis's tables from loaded runs (:func:`mapexplore.analysis.load.load_runs`).
+
+Conventions (each table's docstring says which rows it reads):
+
+* **Test performance** uses the ``final`` evaluation rows: the thesis's 11 noise-free
+  episodes from the training start (§5.1). Per group: map completeness mean and variance (as
+  fractions), reward mean and variance, crash steps per episode, success rate, mean and best
+  (shortest successful, else longest-mapping) trajectory length.
+* **Transfer** tables use the ``transfer`` rows (``eval.plans``), tagged with the plan and
+  start they were measured on.
+* **Seeds**: with several runs per group, ``runs`` counts them and ``across_seeds`` adds
+  the mean of the per-run means with a 95 % percentile-bootstrap confidence interval and the
+  interquartile mean (IQM, the mean of the middle 50 %), as rliable recommends for RL.
+* **Convergence step** (Fig. 5.1c / 5.4d): the training success, smoothed by a trailing
+  moving average over ``window`` episodes, is 1.0 from some episode on until the end of
+  training; the convergence step is the ``env_steps`` of the first such episode. ``NaN``
+  when training never reaches it (the thesis's "did not converge").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from mapexplore.analysis import thesis
+
+GROUP = ["method", "trained_on"]
+
+
+def iqm(values) -> float:
+    """Interquartile mean: the mean of the middle 50 % (``scipy.stats.trim_mean(x, 0.25)``)."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(stats.trim_mean(x, 0.25)) if len(x) else float("nan")
+
+
+def bootstrap_ci(values, level: float = 0.95, resamples: int = 2000, seed: int = 0):
+    """Percentile-bootstrap CI of the mean; ``(nan, nan)`` for fewer than two values."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) < 2:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    means = rng.choice(x, size=(resamples, len(x)), replace=True).mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def _best_length(g: pd.DataFrame) -> float:
+    ok = g[g["success"] == 1]
+    if len(ok):
+        return float(ok["trajectory_length_m"].min())
+    return float(g.sort_values("map_completeness").iloc[-1]["trajectory_length_m"])
+
+
+def episode_stats(rows: pd.DataFrame, by: list[str]) -> pd.DataFrame:
+    """Per group of ``by``: the thesis's test-performance statistics over episodes."""
+    if rows.empty:
+        return pd.DataFrame(columns=[*by, "episodes"])
+    out = []
+    for key, g in rows.groupby(by, sort=True, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)
+        out.append(
+            {
+                **dict(zip(by, key, strict=True)),
+                "runs": g["run"].nunique(),
+                "episodes": len(g),
+                "completeness_mean": g["map_completeness"].mean(),
+                "completeness_var": g["map_completeness"].var(ddof=0),
+                "reward_mean": g["reward"].mean(),
+                "reward_var": g["reward"].var(ddof=0),
+                "crashes_mean": g["crash_steps"].mean(),
+                "success_rate": g["success"].mean(),
+                "trajectory_length_mean_m": g["trajectory_length_m"].mean(),
+                "best_trajectory_m": _best_length(g),
+            }
+        )
+    return pd.DataFrame(out)
+
+
+def across_seeds(rows: pd.DataFrame, by: list[str], metric: str = "map_completeness"):
+    """Per group: the per-run means of ``metric`` summarised across runs (seeds): mean,
+    95 % bootstrap CI and IQM."""
+    if rows.empty:
+        return pd.DataFrame(columns=by)
+    per_run = rows.groupby([*by, "run"], dropna=False)[metric].mean().reset_index()
+    out = []
+    for key, g in per_run.groupby(by, sort=True, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)
+        lo, hi = bootstrap_ci(g[metric])
+        out.append(
+            {
+                **dict(zip(by, key, strict=True)),
+                "runs": len(g),
+                f"{metric}_seed_mean": g[metric].mean(),
+                f"{metric}_ci_low": lo,
+                f"{metric}_ci_high": hi,
+                f"{metric}_iqm": iqm(g[metric]),
+            }
+        )
+    return pd.DataFrame(out)
+
+
+def _with_seeds(rows: pd.DataFrame, by: list[str]) -> pd.DataFrame:
+    table = episode_stats(rows, by)
+    if table.empty:
+        return table
+    seeds = across_seeds(rows, by).drop(columns="runs")
+    return table.merge(seeds, on=by, how="left")
+
+
+def final_performance(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Fig. 5.2a / 5.5c: ``final`` evaluation per method and training plan, with the
+    thesis's completeness, success and best trajectory beside ours where it reported them."""
+    rows = episodes[(episodes["phase"] == "eval") & (episodes["eval_set"] == "final")]
+    table = _with_seeds(rows, GROUP)
+    if table.empty:
+        return table
+    ref = table.apply(lambda r: thesis.reported_test(r["method"], r["trained_on"]), axis=1)
+    for col in ("completeness", "success", "crashes", "best_trajectory_m"):
+        table[f"thesis_{col}"] = [None if r is None else r.get(col) for r in ref]
+    return table
+
+
+def transfer(episodes: pd.DataFrame, by: list[str] | None = None) -> pd.DataFrame:
+    """Transfer rows per group and evaluation plan (``floorplan``)."""
+    by = by or GROUP
+    rows = episodes[(episodes["phase"] == "eval") & (episodes["eval_set"] == "transfer")]
+    return _with_seeds(rows, [*by, "floorplan"])
+
+
+def generalization(episodes: pd.DataFrame, by: list[str] | None = None) -> pd.DataFrame:
+    """Table 5.1: per group, completeness and success on the training plan (Env1) and on
+    every other evaluated plan (Env2), with ``μ₂ − μ₁``; ``transfer`` rows only (the same
+    starts and repeats on both plans). Thesis numbers beside ours where it reported them."""
+    by = by or GROUP
+    t = transfer(episodes, by)
+    if t.empty:
+        return pd.DataFrame(columns=[*by, "env2"])
+    out = []
+    for key, g in t.groupby(by, sort=True, dropna=False):
+        key = key if isinstance(key, tuple) else (key,)
+        info = dict(zip(by, key, strict=True))
+        trained_on = g["trained_on"].iloc[0] if "trained_on" in g else info.get("trained_on")
+        env1 = g[g["floorplan"] == trained_on]
+        for _, env2 in g[g["floorplan"] != trained_on].iterrows():
+            row = {**info, "env1": trained_on, "env2": env2["floorplan"]}
+            row["completeness_env1"] = env1["completeness_mean"].iloc[0] if len(env1) else np.nan
+            row["completeness_env2"] = env2["completeness_mean"]
+            row["success_env1"] = env1["success_rate"].iloc[0] if len(env1) else np.nan
+            row["success_env2"] = env2["success_rate"]
+            row["mu2_minus_mu1"] = row["completeness_env2"] - row["completeness_env1"]
+            row["runs"] = env2["runs"]
+            ref = thesis.generalization(
+                info.get("method"), trained_on, env2["floorplan"], info.get("train_start")
+            )
+            for k in ("completeness_env1", "completeness_env2", "success_env1", "success_env2"):
+                row[f"thesis_{k}"] = None if ref is None else ref.get(k)
+            out.append(row)
+    return pd.DataFrame(out)
+
+
+def random_starts(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Table 5.2: transfer performance by training start mode (``first`` vs ``uniform``)."""
+    return generalization(episodes, by=["method", "trained_on", "train_start"])
+
+
+def ddpg_vs_drqn(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Table 5.3: per algorithm and reward, completeness and success on every plan
+    evaluated (the training plan's final rows and the transfer rows)."""
+    rows = episodes[
+        (episodes["phase"] == "eval") & episodes["eval_set"].isin(["final", "transfer"])
+    ]
+    rows = rows[rows["algo"].isin(["ddpg", "drqn", "dqn"])]
+    table = _with_seeds(rows, ["method", "algo", "reward_structure", "trained_on", "eval_set", "floorplan"])
+    if table.empty:
+        return table
+    ref = [thesis.drqn(m, p) for m, p in zip(table["method"], table["floorplan"], strict=True)]
+    table["thesis_completeness"] = [None if r is None else r["completeness"] for r in ref]
+    table["thesis_success"] = [None if r is None else r["success"] for r in ref]
+    return table
+
+
+def convergence_step(train_rows: pd.DataFrame, window: int = 10) -> float:
+    """The first ``env_steps`` from which the trailing ``window``-episode mean success is
+    1.0 until the end of training; ``nan`` if it never is (see the module docstring)."""
+    rows = train_rows.sort_values("episode")
+    if len(rows) < window:
+        return float("nan")
+    smooth = rows["success"].astype(float).rolling(window).mean().to_numpy()
+    ok = smooth >= 1.0 - 1e-9
+    if not ok[-1]:
+        return float("nan")
+    last_bad = np.nonzero(~ok)[0]
+    first = last_bad[-1] + 1 if len(last_bad) else window - 1
+    return float(rows["env_steps"].to_numpy()[first])
+
+
+def convergence(episodes: pd.DataFrame, window: int = 10) -> pd.DataFrame:
+    """Fig. 5.1c / 5.4d: convergence step per run, then per group across seeds, with the
+    thesis's steps beside ours."""
+    train = episodes[episodes["phase"] == "train"]
+    if train.empty:
+        return pd.DataFrame(columns=[*GROUP, "convergence_step"])
+    per_run = (
+        train.groupby([*GROUP, "run"], dropna=False)
+        .apply(lambda g: convergence_step(g, window), include_groups=False)
+        .rename("convergence_step")
+        .reset_index()
+    )
+    out = []
+    for key, g in per_run.groupby(GROUP, sort=True, dropna=False):
+        steps = g["convergence_step"]
+        out.append(
+            {
+                **dict(zip(GROUP, key, strict=True)),
+                "runs": len(g),
+                "converged_runs": int(steps.notna().sum()),
+                "convergence_step_mean": steps.mean(),
+                "convergence_step_min": steps.min(),
+                "thesis_convergence_step": thesis.convergence(key[0], key[1]),
+                "window": window,
+            }
+        )
+    return pd.DataFrame(out)
+
+
+def to_markdown(table: pd.DataFrame, digits: int = 3) -> str:
+    """A Markdown table (pipe format) with floats rounded to ``digits``."""
+    if table.empty:
+        return "(no rows)\n"
+    cols = list(table.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, row in table.iterrows():
+        cells = []
+        for c in cols:
+            v = row[c]
+            if isinstance(v, float):
+                cells.append("" if np.isnan(v) else f"{v:.{digits}f}")
+            else:
+                cells.append("" if v is None else str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
