@@ -1,0 +1,222 @@
+"""Analysis: loading runs trees, the thesis's tables with exact values, the notebook."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from mapexplore.analysis import NoRunsError, load_runs, tables
+from mapexplore.records import BASE_COLUMNS, TAIL_COLUMNS
+
+
+def _episode(phase, i, steps, c, success, *, plan="maze", start="entrance", eval_set=""):
+    return {
+        "phase": phase,
+        "episode": i,
+        "env_steps": steps,
+        "map_completeness": c,
+        "success": success,
+        "end_reason": "success" if success else "truncated",
+        "reward": 10.0 * c,
+        "crash_steps": 2,
+        "trajectory_length_m": 5.0 + i,
+        "actions": 100,
+        "floorplan": plan,
+        "start": start,
+        "seed": 0,
+        "wall_time_s": 1.0,
+        "eval_set": eval_set,
+    }
+
+
+def _write_run(path, rows, *, algo="ddpg", reward="curiosity", plan="maze", seed=0, start="first"):
+    path.mkdir(parents=True)
+    df = pd.DataFrame(rows)
+    df["reward_curiosity"] = df["reward"]
+    df[[*BASE_COLUMNS, "reward_curiosity", *TAIL_COLUMNS]].to_csv(
+        path / "episodes.csv", index=False
+    )
+    (path / ".hydra").mkdir()
+    config = {
+        "algo": {"name": algo},
+        "env": {"floorplan": plan, "start": start},
+        "seed": seed,
+        "study": "synthetic",
+        "budget": {"name": "short", "frames": 1000},
+        "episode": {"max_steps": 100, "completeness_threshold": 0.93},
+    }
+    (path / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
+    choices = {"hydra": {"runtime": {"choices": {"reward": reward, "algo": algo}}}}
+    (path / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump(choices))
+    (path / "summary.json").write_text(json.dumps({"frames": 1000}))
+
+
+@pytest.fixture
+def tree(tmp_path):
+    root = tmp_path / "runs"
+    # two seeds of curiosity on maze, final test completeness known; seed 0 converges
+    train0 = [_episode("train", i, 100 * (i + 1), 0.5, s) for i, s in enumerate([0, 0, 1, 1, 1, 1])]
+    _write_run(
+        root / "sweep" / "s0",
+        [
+            *train0,
+            _episode("eval", 0, 600, 0.90, 0, eval_set="final"),
+            _episode("eval", 1, 600, 0.95, 1, eval_set="final"),
+            _episode(
+                "eval", 2, 600, 0.80, 0, plan="apartment2", start="entry", eval_set="transfer"
+            ),
+            _episode("eval", 3, 600, 0.94, 1, plan="maze", start="east", eval_set="transfer"),
+        ],
+        seed=0,
+    )
+    train1 = [_episode("train", i, 100 * (i + 1), 0.5, s) for i, s in enumerate([1, 1, 0, 1, 0, 1])]
+    _write_run(
+        root / "sweep" / "s1",
+        [
+            *train1,
+            _episode("eval", 0, 600, 0.80, 0, eval_set="final"),
+            _episode("eval", 1, 600, 1.00, 1, eval_set="final"),
+            _episode(
+                "eval", 2, 600, 0.70, 0, plan="apartment2", start="entry", eval_set="transfer"
+            ),
+            _episode("eval", 3, 600, 0.90, 1, plan="maze", start="east", eval_set="transfer"),
+        ],
+        seed=1,
+    )
+    _write_run(
+        root / "frontier",
+        [_episode("eval", 0, 0, 0.95, 1, eval_set="final")],
+        algo="frontier",
+        reward="curiosity",
+    )
+    return root
+
+
+def test_loader_joins_config_columns(tree):
+    runs = load_runs(tree)
+    assert len(runs.runs) == 3 and not runs.skipped
+    ep = runs.episodes
+    assert set(ep["method"]) == {"ddpg_curiosity", "frontier"}
+    assert set(ep["trained_on"]) == {"maze"} and set(ep["study"]) == {"synthetic"}
+    assert ep["reward"].dtype == float  # the episode's reward, not the reward's name
+    assert set(ep.loc[ep["algo"] == "ddpg", "reward_structure"]) == {"curiosity"}
+
+
+def test_test_performance_values_are_exact(tree):
+    table = tables.final_performance(load_runs(tree).episodes)
+    row = table[table["method"] == "ddpg_curiosity"].iloc[0]
+    values = np.array([0.90, 0.95, 0.80, 1.00])
+    assert row["episodes"] == 4 and row["runs"] == 2
+    assert row["completeness_mean"] == pytest.approx(values.mean())
+    assert row["completeness_var"] == pytest.approx(values.var())
+    assert row["reward_mean"] == pytest.approx(10 * values.mean())
+    assert row["success_rate"] == pytest.approx(0.5)
+    assert row["crashes_mean"] == pytest.approx(2.0)
+    assert row["best_trajectory_m"] == pytest.approx(6.0)  # shortest successful: episode 1
+    # across seeds: per-run means 0.925 and 0.9
+    assert row["map_completeness_seed_mean"] == pytest.approx(0.9125)
+    assert row["map_completeness_iqm"] == pytest.approx(0.9125)
+    assert 0.9 - 1e-9 <= row["map_completeness_ci_low"] <= row["map_completeness_ci_high"]
+    assert row["map_completeness_ci_high"] <= 0.925 + 1e-9
+    # the thesis's maze curiosity numbers sit beside ours
+    assert row["thesis_completeness"] == pytest.approx(0.934)
+    assert row["thesis_success"] == pytest.approx(1.0)
+    frontier = table[table["method"] == "frontier"].iloc[0]
+    assert frontier["thesis_best_trajectory_m"] == pytest.approx(3.90)
+
+
+def test_bootstrap_and_iqm():
+    assert tables.iqm([1, 2, 3, 4, 100, -100, 2.5, 3.5]) == pytest.approx(np.mean([2, 2.5, 3, 3.5]))
+    lo, hi = tables.bootstrap_ci([1.0, 1.0, 1.0])
+    assert lo == hi == 1.0
+    assert np.isnan(tables.bootstrap_ci([1.0])[0])
+
+
+def test_convergence_step_definition(tree):
+    runs = load_runs(tree)
+    train = runs.episodes[runs.episodes["phase"] == "train"]
+    s0 = train[train["run"] == "sweep/s0"]
+    # success 0 0 1 1 1 1; window 2 -> smoothed . 0 .5 1 1 1: stays 1 from episode 3 (400 steps)
+    assert tables.convergence_step(s0, window=2) == 400
+    s1 = train[train["run"] == "sweep/s1"]
+    assert np.isnan(tables.convergence_step(s1, window=2))  # ends 0 1: never stays at 1
+    table = tables.convergence(runs.episodes, window=2)
+    row = table.iloc[0]
+    assert row["runs"] == 2 and row["converged_runs"] == 1
+    assert row["convergence_step_mean"] == 400
+    assert row["thesis_convergence_step"] == 176_151
+
+
+def test_generalization_table(tree):
+    table = tables.generalization(load_runs(tree).episodes)
+    row = table.iloc[0]
+    assert (row["env1"], row["env2"]) == ("maze", "apartment2")
+    assert row["completeness_env1"] == pytest.approx((0.94 + 0.90) / 2)
+    assert row["completeness_env2"] == pytest.approx((0.80 + 0.70) / 2)
+    assert row["mu2_minus_mu1"] == pytest.approx(0.75 - 0.92)
+    assert row["success_env1"] == 1.0 and row["success_env2"] == 0.0
+
+
+def test_broken_runs_are_skipped_and_listed(tree, tmp_path):
+    bad = tree / "sweep" / "broken"
+    bad.mkdir()
+    (bad / "episodes.csv").write_text("not,a\ncontract,file\n")
+    worse = tree / "sweep" / "binary"
+    worse.mkdir()
+    (worse / "episodes.csv").write_bytes(b"\x00\xff\x00")
+    runs = load_runs(tree)
+    assert len(runs.runs) == 3
+    reasons = dict(runs.skipped)
+    assert "lacks columns" in reasons[str(bad)]
+    assert str(worse) in reasons
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(NoRunsError, match="no runs"):
+        load_runs(empty)
+    with pytest.raises(NoRunsError, match="no such directory"):
+        load_runs(tmp_path / "nowhere")
+
+
+def test_markdown_has_every_row(tree):
+    table = tables.final_performance(load_runs(tree).episodes)
+    md = tables.to_markdown(table)
+    assert md.count("\n") == len(table) + 2 and "ddpg_curiosity" in md
+
+
+def test_notebook_on_the_smoke_sweep(smoke_sweep, tmp_path):
+    from mapexplore.analysis.__main__ import run_notebook
+
+    out = tmp_path / "analysis"
+    run_notebook([smoke_sweep], out, html=True)
+    manifest = json.loads((out / "manifest.json").read_text())
+    expected_tables = {
+        "runs",
+        "test_performance",
+        "generalization",
+        "random_starts",
+        "ddpg_vs_drqn",
+        "convergence",
+    }
+    assert set(manifest["tables"]) == expected_tables
+    for name in expected_tables:
+        assert (out / f"{name}.md").stat().st_size > 0
+        assert len(pd.read_csv(out / f"{name}.csv")) > 0, name
+    figs = set(manifest["figures"])
+    for name in (
+        "learning_curves_maze",
+        "completeness_over_episode_maze",
+        "best_trajectories_maze",
+        "per_start_frontier_apartment2",
+        "final_map_best_run",
+    ):
+        assert name in figs
+    for name in figs:
+        assert (out / f"{name}.png").stat().st_size > 1000
+    gen = pd.read_csv(out / "generalization.csv")
+    assert set(gen["env2"]) == {"apartment2"}
+    assert set(pd.read_csv(out / "random_starts.csv")["train_start"]) == {"first", "uniform"}
+    assert (out / "report.html").stat().st_size > 10_000
