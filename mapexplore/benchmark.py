@@ -149,6 +149,46 @@ def training_figures(frames: int = 10_000, updates: int = 200) -> dict:
     }
 
 
+def rbpf_figures(plan: str = "apartment", steps: int = 600, repeat: int = 3) -> dict:
+    """Env steps/s with ``slam=rbpf`` at 10, 30 and 80 particles, driven by the scripted
+    explorer (a realistic drive: a scan is processed after 0.05 m or 0.05 rad), plus 80
+    particles under random actions (a scan nearly every step); and the filter's memory."""
+    from functools import partial
+
+    from mapexplore.envs.factory import find_transform, make_base_env
+    from mapexplore.envs.transforms import MappingTransform
+    from mapexplore.floorplan import load_floorplan
+    from mapexplore.rollout import WallAvoider
+    from mapexplore.slam.rbpf import RBPFMapper
+
+    _pin_one_core()
+    fp = load_floorplan(plan)
+    out: dict = {}
+
+    def scripted(env, n: int) -> float:
+        policy = WallAvoider(seed=0)
+        td = env.reset()
+        t0 = time.perf_counter()
+        for _ in range(n):
+            td["action"] = torch.as_tensor(policy(td["scan"].numpy()), dtype=torch.float32)
+            _, td = env.step_and_maybe_reset(td)
+        return n / (time.perf_counter() - t0)
+
+    for particles in (10, 30, 80):
+        env = make_base_env(fp, seed=0, mapper=partial(RBPFMapper, particles=particles))
+        scripted(env, 20)  # compile and warm up
+        best, median = _best(lambda env=env: scripted(env, steps), repeat)
+        out[f"rbpf_steps_per_s_{particles}"], out[f"rbpf_steps_per_s_{particles}_median"] = (
+            best,
+            median,
+        )
+        mapper = find_transform(env, MappingTransform).mapper
+        out[f"rbpf_memory_mb_{particles}"] = round(mapper.memory_bytes() / 2**20, 1)
+        if particles == 80:
+            out["rbpf_steps_per_s_80_random_actions"] = steps_per_second(env, steps // 2, warmup=10)
+    return out
+
+
 def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     from torchrl.envs import SerialEnv
 
@@ -193,6 +233,9 @@ def main(argv: list[str] | None = None) -> None:
         "--train", action="store_true", help="also time DDPG updates and a real training run"
     )
     parser.add_argument("--train-frames", type=int, default=10_000)
+    parser.add_argument(
+        "--rbpf", action="store_true", help="also time slam=rbpf at 10, 30 and 80 particles"
+    )
     parser.add_argument("--train-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.train_only:
@@ -200,6 +243,8 @@ def main(argv: list[str] | None = None) -> None:
         print(json.dumps(training_figures(args.train_frames)))
         return
     result = run(args.steps, args.floorplan, args.repeat)
+    if args.rbpf:
+        result.update(rbpf_figures(args.floorplan, repeat=args.repeat))
     if args.train:
         # In a fresh process: after a SerialEnv has run, autograd in the same process was
         # measured ~60x slower (48 -> 0.7 DDPG updates/s) with torch 2.13 / torchrl 0.15.

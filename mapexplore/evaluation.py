@@ -325,6 +325,7 @@ def summary_table(rows: list[dict]):
             trajectory_length_m=("trajectory_length_m", "mean"),
             actions=("actions", "mean"),
             crash_steps=("crash_steps", "mean"),
+            pose_error_m=("pose_error_m", "mean"),
         )
         .reset_index()
     )

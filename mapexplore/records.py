@@ -5,7 +5,8 @@ Columns: ``phase`` (train/eval), ``episode``, ``env_steps`` (training frames so 
 ``reward_<term>`` per reward term, ``crash_steps``, ``trajectory_length_m``, ``actions``,
 ``floorplan``, ``start``, ``seed``, ``wall_time_s``, ``eval_set`` (eval rows: ``periodic``
 during training, ``final`` for the thesis's final test from the training start, ``transfer``
-for ``eval.plans``; empty for train rows).
+for ``eval.plans``; empty for train rows), ``pose_error_m`` (mean distance of the SLAM
+pose from the true pose over the episode; 0 with the ground-truth mapper).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ TAIL_COLUMNS = [
     "seed",
     "wall_time_s",
     "eval_set",
+    "pose_error_m",
 ]
 
 
@@ -128,6 +130,7 @@ class EpisodeWriter:
                 "seed": self.seed,
                 "wall_time_s": round(time.time() - self.t0, 2),
                 "eval_set": self.eval_set if phase == "eval" else "",
+                "pose_error_m": round(float(ep["pose_error_m"].item()), 4),
             }
             self.count[phase] += 1
             self._csv.writerow(row)

@@ -173,7 +173,9 @@ def ddpg_vs_drqn(episodes: pd.DataFrame) -> pd.DataFrame:
         (episodes["phase"] == "eval") & episodes["eval_set"].isin(["final", "transfer"])
     ]
     rows = rows[rows["algo"].isin(["ddpg", "drqn", "dqn"])]
-    table = _with_seeds(rows, ["method", "algo", "reward_structure", "trained_on", "eval_set", "floorplan"])
+    table = _with_seeds(
+        rows, ["method", "algo", "reward_structure", "trained_on", "eval_set", "floorplan"]
+    )
     if table.empty:
         return table
     ref = [thesis.drqn(m, p) for m, p in zip(table["method"], table["floorplan"], strict=True)]

@@ -171,7 +171,9 @@ class EpisodeMetrics(Transform):
 
     Read them on the step where ``done`` is set: ``map_completeness`` (final), ``success``,
     ``reward`` and ``reward_<term>`` (sums of what each term paid), ``crash_steps``,
-    ``trajectory_length_m`` (true pose) and ``actions``. They restart at every reset.
+    ``trajectory_length_m`` (true pose), ``actions`` and ``pose_error_m`` (mean distance
+    between the SLAM pose estimate and the true pose over the episode's steps; 0 with the
+    ground-truth mapper). They restart at every reset.
 
     Args:
         term_names: Names of the reward terms (``Reward.terms``).
@@ -197,6 +199,7 @@ class EpisodeMetrics(Transform):
             "crash_steps",
             "trajectory_length_m",
             "actions",
+            "pose_error_m",  # a sum here; written as the mean over the episode's actions
             *(f"reward_{t}" for t in self.term_names),
         ]
 
@@ -209,6 +212,7 @@ class EpisodeMetrics(Transform):
         }
         values["map_completeness"] = td.get(COMPLETENESS).clone()
         values["success"] = td.get("success").clone()
+        values["pose_error_m"] = values["pose_error_m"] / values["actions"].clamp(min=1.0)
         values["actions"] = values["actions"].reshape(n).to(torch.int64).reshape(*b, 1)
         td.set("episode", td.empty().update(values))
         return td
@@ -232,8 +236,10 @@ class EpisodeMetrics(Transform):
         moved = get(next_tensordict, "true_pose")[:, :2] - get(tensordict, "true_pose")[:, :2]
         step[:, 2] = np.hypot(moved[:, 0], moved[:, 1])
         step[:, 3] = 1.0
+        err = get(next_tensordict, SLAM_POSE)[:, :2] - get(next_tensordict, "true_pose")[:, :2]
+        step[:, 4] = np.hypot(err[:, 0], err[:, 1])
         for j, t in enumerate(self.term_names):
-            step[:, 4 + j] = get(next_tensordict, ("reward_terms", t))[:, 0]
+            step[:, 5 + j] = get(next_tensordict, ("reward_terms", t))[:, 0]
         self._totals += step
         return self._write(next_tensordict)
 

@@ -267,6 +267,16 @@ class OccupancyGrids:
         self._scan_id[idx] = 0
         self.counts[idx] = 0
 
+    def copy_rows(self, src: np.ndarray, dst: np.ndarray) -> None:
+        """Grid ``dst[j]`` becomes a copy of grid ``src[j]`` (particle resampling). Only rows
+        that change are copied; the sources are gathered before any is overwritten."""
+        moved = np.asarray(src) != np.asarray(dst)
+        if not moved.any():
+            return
+        s, d = np.asarray(src)[moved], np.asarray(dst)[moved]
+        for a in (self.logodds, self.stamp, self._scan_id, self.counts):
+            a[d] = a[s]  # fancy indexing on the right gathers a copy first
+
     def integrate(
         self,
         idx: np.ndarray,
