@@ -195,6 +195,31 @@ def test_discrete_actions_map_to_the_thesis_set():
     assert td["true_pose"][0] > 1.15 and abs(td["true_pose"][1] - 1.2) < 1e-3
 
 
+def test_ddpg_acts_in_a_unit_space_mapped_to_the_thesis_speeds():
+    import torch
+
+    from mapexplore.agents.ddpg import DDPGAgent, DDPGParams
+    from mapexplore.envs.factory import make_base_env
+
+    params = DDPGParams(hidden=32)
+    env = DDPGAgent.prepare_env(make_base_env("maze", start="entrance"), params)
+    space = env.action_spec.space
+    torch.testing.assert_close(space.low, -torch.ones(2))
+    torch.testing.assert_close(space.high, torch.ones(2))
+    # the extremes of the unit space are the thesis's slowest and fastest forward speeds
+    td = env.reset()
+    for unit, speed in ((-1.0, 0.1), (1.0, 0.22)):
+        env.reset()
+        td["action"] = torch.tensor([unit, 0.0])
+        for _ in range(10):
+            td = env.step(td)["next"]
+            td["action"] = torch.tensor([unit, 0.0])
+        moved = float(td["true_pose"][0]) - 1.0  # 10 steps of 0.2 s, after the PID's rise
+        assert speed * 2.0 * 0.8 < moved < speed * 2.0 * 1.05, (unit, moved)
+    agent = DDPGAgent(6, env.action_spec, params, torch.device("cpu"))
+    assert agent.noise.spec["action"].space.low.tolist() == [-1.0, -1.0]  # unit-space noise
+
+
 def _rows(out):
     with open(out / "episodes.csv") as f:
         return list(csv.DictReader(f))

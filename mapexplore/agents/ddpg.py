@@ -20,6 +20,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from torchrl.data import Bounded
+from torchrl.envs.transforms import ActionScaling
 from torchrl.modules import OrnsteinUhlenbeckProcessModule, ValueOperator
 from torchrl.objectives import DDPGLoss, SoftUpdate
 
@@ -106,6 +107,15 @@ class CriticNet(_Flat):
         return q.reshape(*lead, 1)
 
 
+class UnitActions(ActionScaling):
+    """TorchRL's ``ActionScaling`` with explicit bounds, advertising ``[-1, 1]`` as the
+    action space (the inner spec, ``[0, v_max]``, would map to more than that when the
+    policy's range starts at ``min_linear``), so random actions honour it too."""
+
+    def _transform_leaf(self, spec):
+        return Bounded(-1.0, 1.0, spec.shape, device=spec.device, dtype=spec.dtype)
+
+
 class DDPGAgent:
     """The actor, critic, loss, target updater, optimisers, exploration and EMA policy."""
 
@@ -152,13 +162,11 @@ class DDPGAgent:
         least 0.1 m/s; with ``reverse`` the full ``[-max_linear, max_linear]``). So the OU
         noise's sigma is the same share of each action's range (as in Lillicrap et al.
         2015), not 0.2 m/s of a 0.22 m/s range and 0.2 rad/s of a 5.7 rad/s one."""
-        from torchrl.envs.transforms import ActionScaling
-
         space = env.action_spec.space
         low, high = space.low.clone(), space.high.clone()
         if not params.reverse:
             low[..., 0] = torch.clamp(low[..., 0], min=params.min_linear)
-        env.append_transform(ActionScaling(loc=(high + low) / 2, scale=(high - low) / 2))
+        env.append_transform(UnitActions(loc=(high + low) / 2, scale=(high - low) / 2))
         return env
 
     def noise_step(self, frames: int) -> None:

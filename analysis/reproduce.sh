@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Rerun a study and turn its sweep into the committed results under analysis/results/<study>/.
+#   analysis/reproduce.sh STUDY BUDGET [extra Hydra overrides...]
+# e.g. analysis/reproduce.sh reward_comparison short env.floorplan=maze
+# Runs the sweep (two jobs at a time with the joblib launcher; a rerun finishes what is
+# missing), then the analysis notebook on it, and records the command lines and the commit.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+study=$1 budget=$2
+shift 2
+sweep="runs/sweeps/${study}/${budget}"
+out="analysis/results/${study}"
+jobs=${JOBS:-2}
+cmd=(python -m mapexplore "+experiment=${study}" "budget=${budget}" hydra/launcher=joblib
+     "hydra.launcher.n_jobs=${jobs}" "$@" -m)
+start=$(date +%s)
+"${cmd[@]}" || echo "some jobs failed: see ${sweep}/sweep_index.csv"
+end=$(date +%s)
+python -m mapexplore.analysis "${sweep}" --out "${out}"
+cp "${sweep}/sweep_index.csv" "${out}/sweep_index.csv"
+rm -f "${out}/report.ipynb"  # the executed notebook is large; the tables and PNGs are the results
+{
+  echo "# How these results were made"
+  echo
+  echo "commit: $(git rev-parse HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
+  echo "machine: $(uname -m), $(nproc) cores; $(python -c 'import torch; print("torch", torch.__version__)')"
+  echo "sweep wall time: $((end - start)) s for $(($(wc -l < "${sweep}/sweep_index.csv") - 1)) jobs, ${jobs} at a time"
+  echo
+  echo '```'
+  echo "${cmd[*]}"
+  echo "python -m mapexplore.analysis ${sweep} --out ${out}"
+  echo '```'
+} > "${out}/COMMANDS.md"
+echo "results in ${out}"
