@@ -331,24 +331,31 @@ def summary_table(rows: list[dict]):
     )
 
 
+def make_writer(env, out_dir: Path, seed: int):
+    """The run's :class:`~mapexplore.records.EpisodeWriter` for ``env``'s plan and rewards."""
+    from mapexplore.envs.factory import find_transform
+    from mapexplore.records import EpisodeWriter
+    from mapexplore.rewards import Reward
+
+    plan = env.base_env.plan
+    return EpisodeWriter(
+        out_dir / "episodes.csv",
+        list(find_transform(env, Reward).terms),
+        plan.name,
+        [s.name for s in plan.starts],
+        seed,
+    )
+
+
 def evaluate_run(cfg: DictConfig, out_dir: Path) -> dict:
     """``mode=eval``: evaluate a checkpoint or the frontier explorer on ``env.floorplan`` (or
     every plan of ``eval.plans``); print and save the per-start table; return the summary."""
-    from mapexplore.envs.factory import find_transform, make_env
-    from mapexplore.records import EpisodeWriter
-    from mapexplore.rewards import Reward
+    from mapexplore.envs.factory import make_env
 
     source, info, frames = load_policy(cfg)
     out_dir.mkdir(parents=True, exist_ok=True)
     probe = make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=0)
-    plan = probe.base_env.plan
-    writer = EpisodeWriter(
-        out_dir / "episodes.csv",
-        list(find_transform(probe, Reward).terms),
-        plan.name,
-        [s.name for s in plan.starts],
-        int(cfg.seed),
-    )
+    writer = make_writer(probe, out_dir, int(cfg.seed))
     rows = []
     for name in eval_plans(cfg) or [str(cfg.env.floorplan)]:
         rows += evaluate_on(cfg, source, writer, frames, out_dir, plan=name, eval_set="final")

@@ -87,16 +87,15 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     from torchrl.envs import InitTracker
 
     from mapexplore.agents import AGENTS
-    from mapexplore.envs.factory import ConfigError, build_dataclass, find_transform, make_env
+    from mapexplore.envs.factory import ConfigError, build_dataclass, make_env
     from mapexplore.evaluation import (
         AgentPolicy,
         eval_plans,
         evaluate,
         evaluate_on,
         finish_evaluation,
+        make_writer,
     )
-    from mapexplore.records import EpisodeWriter
-    from mapexplore.rewards import Reward
 
     out_dir.mkdir(parents=True, exist_ok=True)
     if bool(cfg.get("resume", False)) and (out_dir / "summary.json").is_file():
@@ -122,10 +121,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     eval_env = agent_cls.prepare_env(make_env(single, seed=seed + 10_000, emit_map=True), params)
     eval_env.append_transform(InitTracker())  # recurrent policies read is_init
     plan = env.base_env.plan
-    terms = list(find_transform(env, Reward).terms)
-    writer = EpisodeWriter(
-        out_dir / "episodes.csv", terms, plan.name, [s.name for s in plan.starts], seed
-    )
+    writer = make_writer(env, out_dir, seed)
 
     obs_dim = env.observation_spec["observation"].shape[-1]
     agent = agent_cls(obs_dim, env.action_spec, params, device)
@@ -343,23 +339,20 @@ def _per_plan(rows: list[dict]) -> dict:
 def _frontier_job(cfg: DictConfig, out_dir: Path) -> dict:
     """``algo=frontier`` in a training job: the thesis's final evaluation (training start,
     ``budget.eval_episodes``) plus any ``eval.plans``, so sweeps can mix it with agents."""
-    from mapexplore.envs.factory import find_transform
-    from mapexplore.evaluation import FrontierPolicy, eval_plans, evaluate_on, finish_evaluation
-    from mapexplore.records import EpisodeWriter
-    from mapexplore.rewards import Reward
+    from mapexplore.evaluation import (
+        FrontierPolicy,
+        eval_plans,
+        evaluate_on,
+        finish_evaluation,
+        make_writer,
+    )
 
     source = FrontierPolicy()
     plan_name = str(cfg.env.floorplan)
     thesis = OmegaConf.merge(cfg, {"eval": {"starts": None, "repeats": None}})
     env, _ = source.make(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), 0)
     plan = env.base_env.plan
-    writer = EpisodeWriter(
-        out_dir / "episodes.csv",
-        list(find_transform(env, Reward).terms),
-        plan.name,
-        [s.name for s in plan.starts],
-        int(cfg.seed),
-    )
+    writer = make_writer(env, out_dir, int(cfg.seed))
     rows = evaluate_on(thesis, source, writer, 0, out_dir, plan=plan_name, eval_set="final")
     transfer = []
     for other in eval_plans(cfg):
