@@ -6,7 +6,8 @@ Columns: ``phase`` (train/eval), ``episode``, ``env_steps`` (training frames so 
 ``floorplan``, ``start``, ``seed``, ``wall_time_s``, ``eval_set`` (eval rows: ``periodic``
 during training, ``final`` for the thesis's final test from the training start, ``transfer``
 for ``eval.plans``; empty for train rows), ``pose_error_m`` (mean distance of the SLAM
-pose from the true pose over the episode; 0 with the ground-truth mapper).
+pose from the true pose over the episode; 0 with the ground-truth mapper), ``n_eff_min``
+(the particle filter's smallest effective sample size in the episode; 1 without one).
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ TAIL_COLUMNS = [
     "wall_time_s",
     "eval_set",
     "pose_error_m",
+    "n_eff_min",
 ]
 
 
@@ -131,6 +133,7 @@ class EpisodeWriter:
                 "wall_time_s": round(time.time() - self.t0, 2),
                 "eval_set": self.eval_set if phase == "eval" else "",
                 "pose_error_m": round(float(ep["pose_error_m"].item()), 4),
+                "n_eff_min": round(float(ep["n_eff_min"].item()), 2),
             }
             self.count[phase] += 1
             self._csv.writerow(row)

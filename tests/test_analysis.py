@@ -31,6 +31,7 @@ def _episode(phase, i, steps, c, success, *, plan="maze", start="entrance", eval
         "wall_time_s": 1.0,
         "eval_set": eval_set,
         "pose_error_m": 0.0,
+        "n_eff_min": 1.0,
     }
 
 

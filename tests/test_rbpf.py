@@ -148,3 +148,4 @@ def test_training_smoke_with_rbpf(tmp_path, reward):
         rows = list(csv.DictReader(f))
     assert rows and all(float(r["pose_error_m"]) < 0.3 for r in rows)
     assert any(float(r["pose_error_m"]) > 0 for r in rows)  # estimated, not the true pose
+    assert all(1.0 <= float(r["n_eff_min"]) <= 20.0 for r in rows)

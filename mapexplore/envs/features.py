@@ -15,7 +15,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-from mapexplore.envs.transforms import COMPLETENESS, SLAM_POSE
+from mapexplore.envs.transforms import COMPLETENESS, N_EFF, SLAM_POSE
 from mapexplore.floorplan.model import FloorPlan
 
 LIDAR, POSE, PREV_ACTION, COMPLETENESS_LEFT, STEPS_LEFT = (
@@ -173,7 +173,9 @@ class EpisodeMetrics(Transform):
     ``reward`` and ``reward_<term>`` (sums of what each term paid), ``crash_steps``,
     ``trajectory_length_m`` (true pose), ``actions`` and ``pose_error_m`` (mean distance
     between the SLAM pose estimate and the true pose over the episode's steps; 0 with the
-    ground-truth mapper). They restart at every reset.
+    ground-truth mapper) and ``n_eff_min`` (the smallest effective sample size of a particle
+    filter over the episode; 1 for the single-hypothesis mappers). They restart at every
+    reset.
 
     Args:
         term_names: Names of the reward terms (``Reward.terms``).
@@ -191,7 +193,10 @@ class EpisodeMetrics(Transform):
     def __init__(self, term_names: list[str]) -> None:
         super().__init__(in_keys=[], out_keys=["episode"])
         self.term_names = list(term_names)
-        self._totals: np.ndarray | None = None  # (n, 4 + terms): reward, crash, length, actions
+        self._totals: np.ndarray | None = None
+        self._n_eff: np.ndarray | None = (
+            None  # (n,) running minimum  # (n, 4 + terms): reward, crash, length, actions
+        )
 
     def _columns(self) -> list[str]:
         return [
@@ -214,6 +219,7 @@ class EpisodeMetrics(Transform):
         values["success"] = td.get("success").clone()
         values["pose_error_m"] = values["pose_error_m"] / values["actions"].clamp(min=1.0)
         values["actions"] = values["actions"].reshape(n).to(torch.int64).reshape(*b, 1)
+        values["n_eff_min"] = torch.as_tensor(self._n_eff, dtype=torch.float32).reshape(*b, 1)
         td.set("episode", td.empty().update(values))
         return td
 
@@ -225,6 +231,9 @@ class EpisodeMetrics(Transform):
         if tensordict is not None and "_reset" in tensordict.keys():
             idx = np.nonzero(tensordict.get("_reset").reshape(n).cpu().numpy())[0]
         self._totals[idx] = 0.0
+        if self._n_eff is None or len(self._n_eff) != n:
+            self._n_eff = np.ones(n)
+        self._n_eff[idx] = tensordict_reset.get(N_EFF).cpu().numpy().reshape(n)[idx]
         return self._write(tensordict_reset)
 
     def _step(self, tensordict, next_tensordict):
@@ -241,12 +250,14 @@ class EpisodeMetrics(Transform):
         for j, t in enumerate(self.term_names):
             step[:, 5 + j] = get(next_tensordict, ("reward_terms", t))[:, 0]
         self._totals += step
+        self._n_eff = np.minimum(self._n_eff, get(next_tensordict, N_EFF)[:, 0])
         return self._write(next_tensordict)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         b = observation_spec.shape
         spec = {k: Unbounded((*b, 1), dtype=torch.float32) for k in self._columns()}
         spec["actions"] = Unbounded((*b, 1), dtype=torch.int64)
+        spec["n_eff_min"] = Unbounded((*b, 1), dtype=torch.float32)
         spec["map_completeness"] = Bounded(0.0, 1.0, (*b, 1), dtype=torch.float32)
         spec["success"] = Bounded(0, 1, (*b, 1), dtype=torch.bool)
         observation_spec["episode"] = Composite(spec, shape=b)

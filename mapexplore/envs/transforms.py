@@ -2,7 +2,8 @@
 
 :class:`MappingTransform` is the seam between the simulator and everything downstream: it
 feeds ``scan``, ``odom_pose`` and ``true_pose`` to a mapper and writes the mapper's pose
-estimate, map completeness and map entropy (and, on request, the published map itself).
+estimate, map completeness, map entropy and ``slam_n_eff`` (a particle filter's effective
+sample size, 1 otherwise), and on request the published map itself.
 Rewards, features and the frontier explorer read these keys and nothing else of the mapper.
 """
 
@@ -20,12 +21,13 @@ from mapexplore.envs.explore import ODOM_POSE, SCAN, TRUE_POSE
 from mapexplore.floorplan.model import FloorPlan
 from mapexplore.sensors.lidar import LidarParams
 
-SLAM_POSE, COMPLETENESS, ENTROPY, SLAM_MAP, LOCAL_MAP = (
+SLAM_POSE, COMPLETENESS, ENTROPY, SLAM_MAP, LOCAL_MAP, N_EFF = (
     "slam_pose",
     "map_completeness",
     "map_entropy",
     "slam_map",
     "local_map",
+    "slam_n_eff",
 )
 
 MapperFactory = Callable[..., object]
@@ -134,6 +136,9 @@ class MappingTransform(Transform):
             SLAM_POSE: m.pose.astype(np.float32).reshape(*b, 3),
             COMPLETENESS: m.completeness().astype(np.float32).reshape(*b, 1),
             ENTROPY: m.entropy().astype(np.float32).reshape(*b, 1),
+            N_EFF: (m.diagnostics()["n_eff"] if hasattr(m, "diagnostics") else np.ones(m.n))
+            .astype(np.float32)
+            .reshape(*b, 1),
         }
         if self.emit_map:
             maps = np.stack([m.ternary(i) for i in range(m.n)])
@@ -173,6 +178,7 @@ class MappingTransform(Transform):
         observation_spec[SLAM_POSE] = Unbounded((*b, 3), dtype=torch.float32)
         observation_spec[COMPLETENESS] = Bounded(0.0, 1.0, (*b, 1), dtype=torch.float32)
         observation_spec[ENTROPY] = Unbounded((*b, 1), dtype=torch.float32)
+        observation_spec[N_EFF] = Unbounded((*b, 1), dtype=torch.float32)
         if self.emit_map:
             h, w = self.plan.grid.shape
             observation_spec[SLAM_MAP] = Bounded(-1, 100, (*b, h, w), dtype=torch.int8)
