@@ -14,6 +14,7 @@ jobs=${JOBS:-2}
 cmd=(python -m mapexplore "+experiment=${study}" "budget=${budget}" hydra/launcher=joblib
      "hydra.launcher.n_jobs=${jobs}" "$@" -m)
 start=$(date +%s)
+started_at=$(git rev-parse HEAD)
 "${cmd[@]}" || echo "some jobs failed: see ${sweep}/sweep_index.csv"
 end=$(date +%s)
 python -m mapexplore.analysis "${sweep}" --out "${out}"
@@ -22,9 +23,9 @@ rm -f "${out}/report.ipynb"  # the executed notebook is large; the tables and PN
 {
   echo "# How these results were made"
   echo
-  echo "commit: $(git rev-parse HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
+  echo "commit: sweep started at ${started_at}, analysed at $(git rev-parse HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
   echo "machine: $(uname -m), $(nproc) cores; $(python -c 'import torch; print("torch", torch.__version__)')"
-  echo "sweep wall time: $((end - start)) s for $(($(wc -l < "${sweep}/sweep_index.csv") - 1)) jobs, ${jobs} at a time"
+  echo "sweep wall time of this invocation: $((end - start)) s, ${jobs} jobs at a time, for a grid of $(($(wc -l < "${sweep}/sweep_index.csv") - 1)) jobs (jobs completed by an earlier invocation are skipped; each run's own training time is in runs.csv)"
   echo
   echo '```'
   echo "${cmd[*]}"
