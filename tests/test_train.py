@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, run_app
 
 from mapexplore.records import BASE_COLUMNS, TAIL_COLUMNS
 
@@ -304,22 +304,14 @@ def test_checkpoint_of_another_layout_is_refused(tmp_path):
 def test_eval_a_checkpoint_on_a_plan_it_was_not_trained_on(tmp_path):
     trained = _train(tmp_path / "a", "algo=ddpg")
     out = tmp_path / "b"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "mapexplore",
-            "mode=eval",
-            "budget=smoke",
-            "env.floorplan=apartment",
-            "eval.starts=[hallway,living]",
-            "eval.repeats=2",
-            f"checkpoint={trained / 'best.pt'}",
-            f"hydra.run.dir={out}",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
+    proc = run_app(
+        "mode=eval",
+        "budget=smoke",
+        "env.floorplan=apartment",
+        "eval.starts=[hallway,living]",
+        "eval.repeats=2",
+        f"checkpoint={trained / 'best.pt'}",
+        f"hydra.run.dir={out}",
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]

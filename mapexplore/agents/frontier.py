@@ -80,10 +80,6 @@ class Frontier:
     cols: np.ndarray
     size_m: float
 
-    @property
-    def centroid(self) -> tuple[float, float]:
-        return float(self.rows.mean()), float(self.cols.mean())
-
 
 def frontier_mask(ternary: np.ndarray) -> np.ndarray:
     """Known-free cells with at least one unknown 4-neighbour."""

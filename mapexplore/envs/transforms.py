@@ -136,9 +136,7 @@ class MappingTransform(Transform):
             SLAM_POSE: m.pose.astype(np.float32).reshape(*b, 3),
             COMPLETENESS: m.completeness().astype(np.float32).reshape(*b, 1),
             ENTROPY: m.entropy().astype(np.float32).reshape(*b, 1),
-            N_EFF: (m.diagnostics()["n_eff"] if hasattr(m, "diagnostics") else np.ones(m.n))
-            .astype(np.float32)
-            .reshape(*b, 1),
+            N_EFF: m.n_eff().astype(np.float32).reshape(*b, 1),
         }
         if self.emit_map:
             maps = np.stack([m.ternary(i) for i in range(m.n)])

@@ -2,8 +2,9 @@
 
 Every mapper has the same seam, used by :class:`mapexplore.envs.transforms.MappingTransform`:
 ``reset(idx, scans, odom_poses, true_poses)``, ``update(scans, odom_poses, true_poses)``, and
-afterwards ``pose`` (the estimate, ``(n, 3)``), ``completeness()``, ``entropy()`` and
-``ternary(i)``. A mapper that localises (the particle filter) fills ``pose`` with its own
+afterwards ``pose`` (the estimate, ``(n, 3)``), ``completeness()``, ``entropy()``,
+``n_eff()`` (effective sample size; 1 for a single hypothesis) and ``ternary(i)``. A mapper
+that localises (the particle filter) fills ``pose`` with its own
 estimate; the ones here take it from a given source.
 """
 
@@ -41,6 +42,7 @@ class PoseMapper:
         self.angles = self.lidar.angles
         self.pose = np.zeros((n, 3))
         self._all = np.arange(n)
+        self._ones = np.ones(n)
 
     @property
     def n(self) -> int:
@@ -72,6 +74,9 @@ class PoseMapper:
 
     def ternary(self, i: int) -> np.ndarray:
         return self.grids.ternary(i)
+
+    def n_eff(self) -> np.ndarray:
+        return self._ones
 
 
 class GroundTruthMapper(PoseMapper):

@@ -25,7 +25,7 @@ apartment's 0.05 m grid (about 48,000 cells) hold 23 MB.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -198,7 +198,6 @@ class _Filter:
     resamples: int = 0
     scans: int = 0
     best: int = 0
-    history: list = field(default_factory=list)
 
 
 class RBPFMapper:
@@ -263,7 +262,6 @@ class RBPFMapper:
             f.log_w[:] = 0.0
             f.last_odom[:] = f.odom[:] = odom_poses[j]
             f.n_eff, f.resamples, f.scans, f.best = float(P), 0, 1, 0
-            f.history = []
             self.grids.integrate(
                 rows, f.poses, np.repeat(scans[j][None], P, 0), self.angles, self.lidar.max_range
             )
@@ -339,10 +337,14 @@ class RBPFMapper:
     def ternary(self, i: int) -> np.ndarray:
         return self.grids.ternary(int(self._rows(i)[self.filters[i].best]))
 
+    def n_eff(self) -> np.ndarray:
+        """Each robot's effective sample size after its last processed scan."""
+        return np.array([f.n_eff for f in self.filters])
+
     def diagnostics(self) -> dict[str, np.ndarray]:
         """Per robot: ``n_eff``, processed ``scans`` and ``resamples`` so far."""
         return {
-            "n_eff": np.array([f.n_eff for f in self.filters]),
+            "n_eff": self.n_eff(),
             "scans": np.array([f.scans for f in self.filters]),
             "resamples": np.array([f.resamples for f in self.filters]),
         }
