@@ -32,6 +32,7 @@ KEEP = (
     ("next", "reward"),
     ("next", "done"),
     ("next", "terminated"),
+    "steps_to_next_obs",  # n-step returns (algo.n_steps > 1)
 )
 
 
@@ -84,6 +85,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     """Train the configured agent; return the summary written to ``summary.json``."""
     from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.data.postprocs import MultiStep
     from torchrl.envs import InitTracker
 
     from mapexplore.agents import AGENTS
@@ -146,6 +148,10 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         buffer = TensorDictReplayBuffer(
             storage=LazyTensorStorage(size, device=device), batch_size=params.batch_size
         )
+    # n-step returns: TorchRL's MultiStep sums n discounted rewards per transition and the
+    # value estimator discounts the bootstrap by gamma ** steps_to_next_obs
+    n_steps = int(getattr(params, "n_steps", 1))
+    multistep = MultiStep(params.gamma, n_steps) if n_steps > 1 else None
     logger = make_logger(cfg, out_dir)
     done_frames, losses, recent = 0, {}, []
     next_eval, best = int(budget.eval_every), -1.0
@@ -201,7 +207,8 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     for data in collector:
         n = data.numel()
         done_frames += n
-        buffer.extend(data.reshape(-1).select(*KEEP, *agent_keys, strict=False))
+        stored = multistep(data) if multistep is not None else data
+        buffer.extend(stored.reshape(-1).select(*KEEP, *agent_keys, strict=False))
         agent.noise_step(n)
         recent += writer.write_finished(data, "train", done_frames)
         recent = recent[-20:]

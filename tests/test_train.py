@@ -220,6 +220,30 @@ def test_ddpg_acts_in_a_unit_space_mapped_to_the_thesis_speeds():
     assert agent.noise.spec["action"].space.low.tolist() == [-1.0, -1.0]  # unit-space noise
 
 
+def test_ddpg_networks_follow_the_thesis_layout_and_initialisation():
+    import torch
+    from torch import nn
+
+    from mapexplore.agents.ddpg import ActorNet, CriticNet
+
+    actor = ActorNet(86, -torch.ones(2), torch.ones(2), hidden=512)
+    critic = CriticNet(86, hidden=512)
+    for net in (actor, critic):
+        dense = [m for m in net.modules() if isinstance(m, nn.Linear)]
+        norms = [m for m in net.modules() if isinstance(m, nn.BatchNorm1d)]
+        assert len(dense) == 4 and len(norms) == 3
+        # dense weights and biases U(-1/512, 1/512); bias only where no batch norm follows
+        for layer in dense:
+            for p in layer.parameters():
+                assert p.abs().max() <= 1 / 512
+                assert p.numel() < 10 or p.std() > 1 / 512 / 3  # spread, not all zero
+        assert [layer.bias is None for layer in dense] == [True, True, True, False]
+        # batch norm keeps its own start: scale 1, shift 0
+        for norm in norms:
+            assert torch.all(norm.weight == 1) and torch.all(norm.bias == 0)
+    assert critic.rest[0].in_features == 512 + 2  # the action joins at the second layer
+
+
 def _rows(out):
     with open(out / "episodes.csv") as f:
         return list(csv.DictReader(f))

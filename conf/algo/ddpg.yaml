@@ -13,3 +13,4 @@ ou_sigma: 0.2
 ou_annealing_steps: 100000
 reverse: false          # allow negative linear speed (thesis §5.5.1, fix 1)
 min_linear: 0.1         # m/s: the thesis's slowest forward speed (ignored with reverse)
+n_steps: 1              # TD target over n steps (thesis: 1)

@@ -42,11 +42,16 @@ class DDPGParams:
     ou_annealing_steps: int = 100_000
     reverse: bool = False
     min_linear: float = 0.1
+    n_steps: int = 1
 
 
 def _init_uniform(module: nn.Module, bound: float) -> None:
-    for p in module.parameters():
-        nn.init.uniform_(p, -bound, bound)
+    """U(-bound, bound) for the dense layers' weights and biases; batch norm keeps its own
+    initialisation (scale 1, shift 0), as in the thesis's Keras layers."""
+    for layer in module.modules():
+        if isinstance(layer, nn.Linear):
+            for p in layer.parameters():
+                nn.init.uniform_(p, -bound, bound)
 
 
 def _block(n_in: int, n_out: int) -> list[nn.Module]:
