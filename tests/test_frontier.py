@@ -140,6 +140,10 @@ def test_frontier_maps_every_builtin_plan_from_every_start(tmp_path):
         assert float(r["map_completeness"]) >= 0.93, r
         assert r["end_reason"] == "success" and int(r["actions"]) <= 1000
         assert float(r["trajectory_length_m"]) > 1.0
+    # the curiosity bonus's scale: mapping maze from the training start earns about what the
+    # thesis's agent did (maze test reward 257.9 = 200 + curiosity - 7 crash steps)
+    entrance = next(r for r in rows if (r["floorplan"], r["start"]) == ("maze", "entrance"))
+    assert 0.5 * 64.9 < float(entrance["reward_curiosity"]) < 2 * 64.9, entrance
     assert {(r["floorplan"], r["start"]) for r in rows} == {
         (p, s)
         for p, names in [

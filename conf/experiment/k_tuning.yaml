@@ -11,5 +11,5 @@ hydra:
   sweeper:
     params:
       reward.terms.curiosity.k: 0.4,0.8,1.2,1.8
-      reward.terms.curiosity.alpha: 0.5,1.0,2.0
+      reward.terms.curiosity.alpha: 5.0,10.0,20.0
       seed: 0,1,2

@@ -145,7 +145,7 @@ class Curiosity(RewardTerm):
 
     Args:
         k: Novelty distance in metres (thesis: 0.8 Maze, 1.8 Apartment).
-        alpha: Bonus scale ``α``.
+        alpha: Bonus scale ``α`` (default 10: see ``conf/reward/curiosity.yaml``).
         wall_margin: No novelty this close to an obstacle (metres).
         adaptive_k: If set, ``k_t = adaptive_k * mean(scan)`` instead of ``k`` (§6.2.2).
     """
@@ -153,7 +153,7 @@ class Curiosity(RewardTerm):
     def __init__(
         self,
         k: float = 0.8,
-        alpha: float = 1.0,
+        alpha: float = 10.0,
         wall_margin: float = 0.3,
         adaptive_k: float | None = None,
         weight: float = 1.0,
