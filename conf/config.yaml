@@ -1,7 +1,8 @@
-# python -m mapexplore: the main job. mode=rollout (default) drives a scripted wall-avoiding
-# explorer through the plan and writes its map, trajectory and a GIF; mode=train trains the
-# agent of algo= on the budget of budget=; mode=eval evaluates checkpoint= (or algo=frontier)
-# on env.floorplan / eval.plans from eval.starts.
+# python -m mapexplore: the main job. mode=train (default) trains the agent of algo= (DDPG with
+# the curiosity reward on maze) on the budget of budget= (short: 20k frames, a few minutes);
+# mode=eval evaluates checkpoint= (or algo=frontier) on env.floorplan / eval.plans from
+# eval.starts; mode=rollout drives a scripted wall-avoiding explorer through the plan and
+# writes its map, trajectory and a GIF.
 defaults:
   - env: default
   - slam: ground_truth
@@ -11,7 +12,7 @@ defaults:
   - logger: csv
   - _self_
 
-mode: rollout                  # rollout | train | eval
+mode: train                    # train | eval | rollout
 study: null                    # set by conf/experiment/*: names the sweep directory
 dry_run: false                 # multirun: list the jobs (and write sweep_index.csv), run none
 threads: null                  # torch threads per job (null: all cores, shared among parallel jobs)

@@ -73,7 +73,7 @@ def _app(*overrides, cwd=ROOT):
 
 def test_main_job_writes_outputs(tmp_path):
     out = tmp_path / "run"
-    proc = _app("rollout.steps=40", "rollout.frame_every=5", f"hydra.run.dir={out}")
+    proc = _app("mode=rollout", "rollout.steps=40", "rollout.frame_every=5", f"hydra.run.dir={out}")
     assert proc.returncode == 0, proc.stderr[-2000:]
     for name in (
         "map.png",

@@ -375,3 +375,35 @@ def test_train_then_evaluate_transfer_in_one_job(tmp_path, algo):
     assert (out / "eval_summary.csv").is_file()
     if algo == "frontier":
         assert not any(r["phase"] == "train" for r in rows) and summary["frames"] == 0
+
+
+#: maze's start room (conf: mapexplore/floorplan/plans/maze.yaml): x < 2.0 m, y < 2.5 m
+START_ROOM = (2.0, 2.5)
+
+
+@pytest.mark.slow
+def test_main_command_learns_to_leave_the_maze_start_room(tmp_path):
+    """The README's main command (DDPG + curiosity on maze, budget=short, seed 0) learns:
+    the final noise-free evaluation leaves the start room in most episodes and maps well
+    beyond what the room shows (~0.28 of maze, where a policy that turns on the spot stays),
+    and training completeness rises from the first to the last quarter of the run."""
+    out = tmp_path / "run"
+    proc = run_app("logger=none", "eval.gif=none", f"hydra.run.dir={out}", timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = _rows(out)
+    final = [r for r in rows if r["phase"] == "eval" and r["eval_set"] == "final"]
+    assert len(final) == 11
+    with open(out / "eval_trajectories.csv") as f:
+        points = list(csv.DictReader(f))
+    left = {
+        r["episode"]
+        for r in points
+        if float(r["x"]) > START_ROOM[0] or float(r["y"]) > START_ROOM[1]
+    }
+    share = sum(r["episode"] in left for r in final) / len(final)
+    completeness = sum(float(r["map_completeness"]) for r in final) / len(final)
+    assert share >= 0.5 and completeness > 0.5, (share, completeness)
+    train = [float(r["map_completeness"]) for r in rows if r["phase"] == "train"]
+    quarter = max(len(train) // 4, 1)
+    first, last = sum(train[:quarter]) / quarter, sum(train[-quarter:]) / quarter
+    assert last > first + 0.1, (first, last)

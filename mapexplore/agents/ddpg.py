@@ -8,6 +8,8 @@ has a linear output. ``DDPGLoss`` with target networks updated by ``SoftUpdate``
 Ornstein-Uhlenbeck exploration noise (``OrnsteinUhlenbeckProcessModule``), and an exponential
 moving average of the actor's parameters (eq. 4.13, ``torch.optim.swa_utils``) that is the
 policy evaluated and saved. The agent acts in a normalised action space (``prepare_env``).
+Two optional additions (on by default, off with ``algo=ddpg_thesis``): n-step TD targets
+and a small penalty on the actor heads' pre-activations.
 """
 
 from __future__ import annotations
@@ -27,7 +29,12 @@ from torchrl.objectives import DDPGLoss, SoftUpdate
 
 @dataclass(frozen=True)
 class DDPGParams:
-    """Hyper-parameters (thesis Table B.1); field names match ``conf/algo/ddpg.yaml``."""
+    """Hyper-parameters (thesis Table B.1); field names match ``conf/algo/ddpg.yaml``.
+
+    ``n_steps`` and ``preact_penalty`` are this project's two additions (n-step TD targets and
+    a penalty on the heads' pre-activations that keeps them out of saturation); ``n_steps=1``
+    and ``preact_penalty=0`` (``algo=ddpg_thesis``) are the thesis's DDPG.
+    """
 
     hidden: int = 512
     actor_lr: float = 1e-3
@@ -42,7 +49,8 @@ class DDPGParams:
     ou_annealing_steps: int = 100_000
     reverse: bool = False
     min_linear: float = 0.1
-    n_steps: int = 1
+    n_steps: int = 5  # thesis: 1 (see conf/algo/ddpg.yaml)
+    preact_penalty: float = 1e-3  # thesis: 0
 
 
 def _init_uniform(module: nn.Module, bound: float) -> None:
@@ -85,6 +93,10 @@ class ActorNet(_Flat):
         self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
         self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
         _init_uniform(self, 1.0 / hidden)
+
+    def preactivation(self, obs: torch.Tensor) -> torch.Tensor:
+        """The heads' inputs, before the sigmoid / tanh."""
+        return self.head(self.body(self._flat(obs)[0]))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x, lead = self._flat(obs)
@@ -182,6 +194,11 @@ class DDPGAgent:
         self.actor.train()
         self.critic.train()
         losses = self.loss(batch)
+        if self.params.preact_penalty > 0:
+            # keep the heads out of saturation, where sigmoid / tanh pass no gradient and the
+            # policy freezes at its limits (for example turning on the spot at minimum speed)
+            z = self.actor.module.preactivation(batch["observation"])
+            losses["loss_preact"] = self.params.preact_penalty * z.pow(2).mean()
         values = {k: float(v.detach()) for k, v in losses.items() if k.startswith("loss_")}
         if not all(math.isfinite(v) for v in values.values()):
             # before any step: the weights stay as they were, so the last checkpoint is usable
@@ -190,7 +207,7 @@ class DDPGAgent:
         self.actor_optim.zero_grad()
         # both backward passes before either step: the actor's loss reads the critic's weights
         # (detached), which a critic step would change in place
-        (losses["loss_value"] + losses["loss_actor"]).backward()
+        sum(v for k, v in losses.items() if k.startswith("loss_")).backward()
         self.critic_optim.step()
         self.actor_optim.step()
         self.target_updater.step()
