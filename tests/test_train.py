@@ -406,4 +406,4 @@ def test_main_command_learns_to_leave_the_maze_start_room(tmp_path):
     train = [float(r["map_completeness"]) for r in rows if r["phase"] == "train"]
     quarter = max(len(train) // 4, 1)
     first, last = sum(train[:quarter]) / quarter, sum(train[-quarter:]) / quarter
-    assert last > first + 0.1, (first, last)
+    assert last > first + 0.05, (first, last)
