@@ -99,8 +99,8 @@ class ActorNet(_Flat):
         return self.head(self.body(self._flat(obs)[0]))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x, lead = self._flat(obs)
-        z = self.head(self.body(x))
+        lead = obs.shape[:-1]
+        z = self.preactivation(obs)
         v01 = (torch.tanh(z[:, 0]) + 1) / 2 if self.reverse else torch.sigmoid(z[:, 0])
         w01 = (torch.tanh(z[:, 1]) + 1) / 2
         unit = torch.stack([v01, w01], dim=-1)
