@@ -244,6 +244,46 @@ def test_ddpg_networks_follow_the_thesis_layout_and_initialisation():
     assert critic.rest[0].in_features == 512 + 2  # the action joins at the second layer
 
 
+def test_ddpg_preactivation_penalty_reads_the_actor_loss_pass():
+    import copy
+
+    import torch
+    from tensordict import TensorDict
+    from torchrl.data import Bounded
+
+    from mapexplore.agents.ddpg import DDPGAgent, DDPGParams
+
+    torch.manual_seed(0)
+    params = DDPGParams(hidden=32, batch_size=8, preact_penalty=0.5)
+    agent = DDPGAgent(6, Bounded(-1.0, 1.0, (2,)), params, torch.device("cpu"))
+    n = 8
+    batch = TensorDict(
+        {
+            "observation": torch.randn(n, 6),
+            "action": torch.rand(n, 2) * 2 - 1,
+            ("next", "observation"): torch.randn(n, 6),
+            ("next", "reward"): torch.randn(n, 1),
+            ("next", "done"): torch.zeros(n, 1, dtype=torch.bool),
+            ("next", "terminated"): torch.zeros(n, 1, dtype=torch.bool),
+        },
+        [n],
+    )
+    # the same batch through a copy of the live actor, in training mode, before the update
+    before = copy.deepcopy(agent.actor.module).train()
+    expected = 0.5 * before.preactivation(batch["observation"]).pow(2).mean().item()
+    tracked = [
+        m.num_batches_tracked.item() for m in agent.actor.module.body if hasattr(m, "momentum")
+    ]
+    values = agent.update(batch)
+    assert values["loss_preact"] == pytest.approx(expected, rel=1e-5)
+    # one actor pass with gradient per update: batch norm counted this batch once
+    after = [
+        m.num_batches_tracked.item() for m in agent.actor.module.body if hasattr(m, "momentum")
+    ]
+    assert after == [t + 1 for t in tracked]
+    assert agent.actor.module.last_preactivation is None  # not kept between updates
+
+
 def _rows(out):
     with open(out / "episodes.csv") as f:
         return list(csv.DictReader(f))

@@ -90,6 +90,7 @@ class ActorNet(_Flat):
         )
         self.head = nn.Linear(hidden, 2)
         self.reverse = reverse
+        self.last_preactivation: torch.Tensor | None = None
         self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
         self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
         _init_uniform(self, 1.0 / hidden)
@@ -101,6 +102,8 @@ class ActorNet(_Flat):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         lead = obs.shape[:-1]
         z = self.preactivation(obs)
+        if z.requires_grad:  # the loss's pass with the live weights: kept for the penalty
+            self.last_preactivation = z
         v01 = (torch.tanh(z[:, 0]) + 1) / 2 if self.reverse else torch.sigmoid(z[:, 0])
         w01 = (torch.tanh(z[:, 1]) + 1) / 2
         unit = torch.stack([v01, w01], dim=-1)
@@ -196,8 +199,11 @@ class DDPGAgent:
         losses = self.loss(batch)
         if self.params.preact_penalty > 0:
             # keep the heads out of saturation, where sigmoid / tanh pass no gradient and the
-            # policy freezes at its limits (for example turning on the spot at minimum speed)
-            z = self.actor.module.preactivation(batch["observation"])
+            # policy freezes at its limits (for example turning on the spot at minimum speed);
+            # z comes from the actor loss's own forward pass (the target actor's runs without
+            # gradient), so the penalty costs no extra pass and batch norm sees each batch once
+            net = self.actor.module
+            z, net.last_preactivation = net.last_preactivation, None
             losses["loss_preact"] = self.params.preact_penalty * z.pow(2).mean()
         values = {k: float(v.detach()) for k, v in losses.items() if k.startswith("loss_")}
         if not all(math.isfinite(v) for v in values.values()):
