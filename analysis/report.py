@@ -93,6 +93,13 @@ publish("random_starts", tables.random_starts(ep))
 publish("ddpg_vs_drqn", tables.ddpg_vs_drqn(ep))
 
 # %% [markdown]
+# ## The curiosity reward's k and α (§4.2.4, `k_tuning`)
+# Final test per novelty distance k and bonus α, seeds summarised as above; empty unless
+# the runs vary them.
+# %%
+grid = publish("curiosity_grid", tables.curiosity_grid(ep))
+draw("curiosity_grid", figures.curiosity_grid(grid))
+# %% [markdown]
 # ## Convergence steps (Fig. 5.1c / 5.4d)
 # First training step from which the success rate, smoothed over the last ``WINDOW``
 # episodes, stays at 100 % to the end of training; empty when a run never gets there.

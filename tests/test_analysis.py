@@ -35,7 +35,9 @@ def _episode(phase, i, steps, c, success, *, plan="maze", start="entrance", eval
     }
 
 
-def _write_run(path, rows, *, algo="ddpg", reward="curiosity", plan="maze", seed=0, start="first"):
+def _write_run(
+    path, rows, *, algo="ddpg", reward="curiosity", plan="maze", seed=0, start="first", k=None
+):
     path.mkdir(parents=True)
     df = pd.DataFrame(rows)
     df["reward_curiosity"] = df["reward"]
@@ -51,6 +53,8 @@ def _write_run(path, rows, *, algo="ddpg", reward="curiosity", plan="maze", seed
         "budget": {"name": "short", "frames": 1000},
         "episode": {"max_steps": 100, "completeness_threshold": 0.93},
     }
+    if k is not None:  # (novelty distance, bonus) of the curiosity reward
+        config["reward"] = {"terms": {"curiosity": {"k": k[0], "alpha": k[1]}}}
     (path / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
     choices = {"hydra": {"runtime": {"choices": {"reward": reward, "algo": algo}}}}
     (path / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump(choices))
@@ -163,6 +167,31 @@ def test_generalization_table(tree):
     assert row["success_env1"] == 1.0 and row["success_env2"] == 0.0
 
 
+def test_curiosity_grid_groups_the_final_test_by_k_and_alpha(tmp_path):
+    root = tmp_path / "runs"
+    final = [(0.4, 10.0, 0, [0.3, 0.5]), (0.4, 10.0, 1, [0.7, 0.7]), (1.2, 10.0, 0, [0.9, 1.0])]
+    for k, alpha, seed, values in final:
+        rows = [_episode("train", 0, 100, 0.5, 0)]
+        rows += [
+            _episode("eval", i, 100, c, int(c > 0.93), eval_set="final")
+            for i, c in enumerate(values)
+        ]
+        _write_run(root / f"k{k}_a{alpha}_s{seed}", rows, seed=seed, k=(k, alpha))
+    runs = load_runs(root)
+    grid = tables.curiosity_grid(runs.episodes)
+    assert list(grid["curiosity_k"]) == [0.4, 1.2] and set(grid["curiosity_alpha"]) == {10.0}
+    low, high = grid.iloc[0], grid.iloc[1]
+    assert low["runs"] == 2 and low["episodes"] == 4
+    assert low["completeness_mean"] == pytest.approx(0.55)
+    assert low["map_completeness_seed_mean"] == pytest.approx((0.4 + 0.7) / 2)
+    assert high["success_rate"] == pytest.approx(0.5) and high["runs"] == 1
+    from mapexplore.analysis import figures
+
+    assert figures.save(figures.curiosity_grid(grid), tmp_path / "grid.png").stat().st_size > 1000
+    # one (k, alpha) for every run: nothing to compare
+    assert tables.curiosity_grid(runs.episodes[runs.episodes["curiosity_k"] == 0.4]).empty
+
+
 def test_broken_runs_are_skipped_and_listed(tree, tmp_path):
     bad = tree / "sweep" / "broken"
     bad.mkdir()
@@ -203,7 +232,9 @@ def test_notebook_on_the_smoke_sweep(smoke_sweep, tmp_path):
         "ddpg_vs_drqn",
         "convergence",
     }
-    assert set(manifest["tables"]) == expected_tables
+    # the smoke sweep uses one curiosity (k, alpha): its grid table is written, empty
+    assert set(manifest["tables"]) == expected_tables | {"curiosity_grid"}
+    assert pd.read_csv(out / "curiosity_grid.csv").empty
     for name in expected_tables:
         assert (out / f"{name}.md").stat().st_size > 0
         assert len(pd.read_csv(out / f"{name}.csv")) > 0, name

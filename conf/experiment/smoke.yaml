@@ -1,7 +1,7 @@
 # @package _global_
 # Every kind of job the studies above run, on the smoke budget, one seed: DDPG and DRQN arms,
-# the frontier arm, a fixed and a random start, transfer evaluation on a second plan and a
-# curiosity k override. For CI:  python -m mapexplore +experiment=smoke -m
+# the frontier arm, a fixed and a random start and transfer evaluation on a second plan.
+# For CI:  python -m mapexplore +experiment=smoke -m
 defaults:
   - /method: ddpg_curiosity
   - override /budget: smoke

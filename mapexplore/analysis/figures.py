@@ -109,6 +109,33 @@ def completeness_over_episode(runs: Runs, plan: str | None = None):
     return fig
 
 
+def curiosity_grid(table: pd.DataFrame):
+    """Final test completeness against the curiosity reward's ``k``, one line per ``alpha``,
+    with the seeds' 95 % bootstrap interval (the ``curiosity_grid`` table)."""
+    if table.empty or "map_completeness_seed_mean" not in table.columns:
+        return None
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    for (method, plan, alpha), g in table.groupby(["method", "trained_on", "curiosity_alpha"]):
+        g = g.sort_values("curiosity_k")
+        mean = g["map_completeness_seed_mean"].to_numpy()
+        err = [mean - g["map_completeness_ci_low"], g["map_completeness_ci_high"] - mean]
+        ax.errorbar(
+            g["curiosity_k"],
+            mean,
+            yerr=err,
+            marker="o",
+            capsize=3,
+            label=f"{method} on {plan}, alpha={alpha:g}",
+        )
+    ax.set_xlabel("novelty distance k (m)")
+    ax.set_ylabel("final test map completeness")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
 def best_episodes(runs: Runs, plan: str | None = None, eval_set: str = "final") -> pd.DataFrame:
     """The best evaluation episode per method and plan: highest completeness, then shortest."""
     ev = runs.episodes[(runs.episodes["phase"] == "eval") & (runs.episodes["eval_set"] == eval_set)]

@@ -184,6 +184,24 @@ def ddpg_vs_drqn(episodes: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
+def curiosity_grid(episodes: pd.DataFrame) -> pd.DataFrame:
+    """§4.2.4 / §6.2.2 (``k_tuning``): the final test per curiosity novelty distance ``k``
+    and bonus ``alpha``, with the seed spread, for the runs trained with the curiosity
+    reward; empty when there are none or every run used the same ``(k, alpha)``."""
+    cols = ["method", "trained_on", "curiosity_k", "curiosity_alpha"]
+    if not set(cols) <= set(episodes.columns):
+        return pd.DataFrame(columns=cols)
+    rows = episodes[
+        (episodes["phase"] == "eval")
+        & (episodes["eval_set"] == "final")
+        & (episodes["reward_structure"] == "curiosity")
+        & (episodes["algo"] != "frontier")
+    ].dropna(subset=["curiosity_k", "curiosity_alpha"])
+    if len(rows[["curiosity_k", "curiosity_alpha"]].drop_duplicates()) < 2:
+        return pd.DataFrame(columns=cols)
+    return _with_seeds(rows, cols)
+
+
 def convergence_step(train_rows: pd.DataFrame, window: int = 10) -> float:
     """The first ``env_steps`` from which the trailing ``window``-episode mean success is
     1.0 until the end of training; ``nan`` if it never is (see the module docstring)."""
