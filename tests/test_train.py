@@ -447,3 +447,24 @@ def test_main_command_learns_to_leave_the_maze_start_room(tmp_path):
     quarter = max(len(train) // 4, 1)
     first, last = sum(train[:quarter]) / quarter, sum(train[-quarter:]) / quarter
     assert last > first + 0.05, (first, last)
+
+
+@pytest.mark.parametrize("algo", ["drqn", "dqn"])
+def test_epsilon_anneals_within_the_budget(algo):
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from mapexplore.agents import AGENTS
+    from mapexplore.config import register_resolvers
+    from mapexplore.envs.factory import build_dataclass
+
+    register_resolvers()
+    params_cls = AGENTS[algo][1]
+    for budget in ("smoke", "short", "thesis"):
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            cfg = compose("config", overrides=[f"algo={algo}", f"budget={budget}"])
+        values = OmegaConf.to_container(cfg.algo, resolve=True)
+        values.pop("name")
+        params = build_dataclass(params_cls, values, "algo")
+        # epsilon reaches its floor by half of the budget's frames at most
+        assert 0 < params.eps_annealing_steps <= cfg.budget.frames / 2, budget

@@ -8,3 +8,4 @@ max_steps: 400
 eval_every: 5000         # frames between periodic evaluations
 eval_episodes_periodic: 3
 eval_episodes: 11
+exploration_frames: 10000   # DQN/DRQN: frames over which epsilon anneals from 1 to 0.05

@@ -8,3 +8,4 @@ max_steps: 100          # episode length T for this budget
 eval_every: 200         # frames between periodic evaluations
 eval_episodes_periodic: 1
 eval_episodes: 2
+exploration_frames: 200   # DQN/DRQN: frames over which epsilon anneals from 1 to 0.05

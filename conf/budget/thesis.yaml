@@ -8,3 +8,4 @@ max_steps: 1000
 eval_every: 25000         # frames between periodic evaluations
 eval_episodes_periodic: 3
 eval_episodes: 11
+exploration_frames: 100000   # DQN/DRQN: frames over which epsilon anneals from 1 to 0.05
