@@ -165,6 +165,11 @@ def test_generalization_table(tree):
     assert row["completeness_env2"] == pytest.approx((0.80 + 0.70) / 2)
     assert row["mu2_minus_mu1"] == pytest.approx(0.75 - 0.92)
     assert row["success_env1"] == 1.0 and row["success_env2"] == 0.0
+    # seed spread of the per-run means: maze 0.94 and 0.90, apartment2 0.80 and 0.70
+    assert 0.90 - 1e-9 <= row["completeness_env1_ci_low"] <= row["completeness_env1_ci_high"]
+    assert row["completeness_env1_ci_high"] <= 0.94 + 1e-9
+    assert row["completeness_env2_ci_low"] == pytest.approx(0.70)
+    assert row["completeness_env2_ci_high"] == pytest.approx(0.80)
 
 
 def test_curiosity_grid_groups_the_final_test_by_k_and_alpha(tmp_path):

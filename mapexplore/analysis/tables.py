@@ -151,6 +151,13 @@ def generalization(episodes: pd.DataFrame, by: list[str] | None = None) -> pd.Da
             row["success_env1"] = env1["success_rate"].iloc[0] if len(env1) else np.nan
             row["success_env2"] = env2["success_rate"]
             row["mu2_minus_mu1"] = row["completeness_env2"] - row["completeness_env1"]
+            # seed spread: 95 % bootstrap interval of the per-run means on each plan
+            for env, src in (("env1", env1), ("env2", env2)):
+                for side in ("low", "high"):
+                    value = src[f"map_completeness_ci_{side}"]
+                    if isinstance(value, pd.Series):
+                        value = value.iloc[0] if len(value) else np.nan
+                    row[f"completeness_{env}_ci_{side}"] = value
             row["runs"] = env2["runs"]
             ref = thesis.generalization(
                 info.get("method"), trained_on, env2["floorplan"], info.get("train_start")
