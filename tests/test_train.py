@@ -282,6 +282,12 @@ def test_ddpg_preactivation_penalty_reads_the_actor_loss_pass():
     ]
     assert after == [t + 1 for t in tracked]
     assert agent.actor.module.last_preactivation is None  # not kept between updates
+    # without the penalty (algo=ddpg_thesis) nothing is kept either
+    plain = DDPGAgent(
+        6, Bounded(-1.0, 1.0, (2,)), DDPGParams(hidden=32, preact_penalty=0.0), torch.device("cpu")
+    )
+    assert "loss_preact" not in plain.update(batch)
+    assert plain.actor.module.last_preactivation is None
 
 
 def _rows(out):

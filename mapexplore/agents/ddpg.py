@@ -197,13 +197,16 @@ class DDPGAgent:
         self.actor.train()
         self.critic.train()
         losses = self.loss(batch)
+        # z comes from the actor loss's own forward pass (the target actor's runs without
+        # gradient), so the penalty costs no extra pass and batch norm sees each batch once;
+        # taken (and cleared) every update, so no graph is kept from one update to the next
+        net = self.actor.module
+        z, net.last_preactivation = net.last_preactivation, None
         if self.params.preact_penalty > 0:
             # keep the heads out of saturation, where sigmoid / tanh pass no gradient and the
-            # policy freezes at its limits (for example turning on the spot at minimum speed);
-            # z comes from the actor loss's own forward pass (the target actor's runs without
-            # gradient), so the penalty costs no extra pass and batch norm sees each batch once
-            net = self.actor.module
-            z, net.last_preactivation = net.last_preactivation, None
+            # policy freezes at its limits (for example turning on the spot at minimum speed)
+            if z is None:
+                raise RuntimeError("DDPGLoss ran no actor pass with gradient to penalise")
             losses["loss_preact"] = self.params.preact_penalty * z.pow(2).mean()
         values = {k: float(v.detach()) for k, v in losses.items() if k.startswith("loss_")}
         if not all(math.isfinite(v) for v in values.values()):
