@@ -9,6 +9,6 @@ batch_size: 64
 buffer_size: 1000000
 eps_init: 1.0
 eps_end: 0.05
-eps_annealing_steps: ${budget.exploration_frames}  # half of budget=short; 100k at budget=thesis
+eps_annealing_steps: ${oc.select:budget.exploration_frames,100000}  # half of budget=short; 100k at budget=thesis (and for a budget without the key)
 linear_k: 0.22
 angular_k: 1.4
