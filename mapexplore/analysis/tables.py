@@ -143,21 +143,18 @@ def generalization(episodes: pd.DataFrame, by: list[str] | None = None) -> pd.Da
         key = key if isinstance(key, tuple) else (key,)
         info = dict(zip(by, key, strict=True))
         trained_on = g["trained_on"].iloc[0] if "trained_on" in g else info.get("trained_on")
-        env1 = g[g["floorplan"] == trained_on]
+        own = g[g["floorplan"] == trained_on]
+        # the training plan's row, or all-NaN when it was not evaluated from these starts
+        env1 = own.iloc[0] if len(own) else pd.Series(np.nan, index=g.columns)
         for _, env2 in g[g["floorplan"] != trained_on].iterrows():
             row = {**info, "env1": trained_on, "env2": env2["floorplan"]}
-            row["completeness_env1"] = env1["completeness_mean"].iloc[0] if len(env1) else np.nan
-            row["completeness_env2"] = env2["completeness_mean"]
-            row["success_env1"] = env1["success_rate"].iloc[0] if len(env1) else np.nan
-            row["success_env2"] = env2["success_rate"]
-            row["mu2_minus_mu1"] = row["completeness_env2"] - row["completeness_env1"]
-            # seed spread: 95 % bootstrap interval of the per-run means on each plan
             for env, src in (("env1", env1), ("env2", env2)):
+                row[f"completeness_{env}"] = src["completeness_mean"]
+                row[f"success_{env}"] = src["success_rate"]
+                # seed spread: 95 % bootstrap interval of the per-run means on the plan
                 for side in ("low", "high"):
-                    value = src[f"map_completeness_ci_{side}"]
-                    if isinstance(value, pd.Series):
-                        value = value.iloc[0] if len(value) else np.nan
-                    row[f"completeness_{env}_ci_{side}"] = value
+                    row[f"completeness_{env}_ci_{side}"] = src[f"map_completeness_ci_{side}"]
+            row["mu2_minus_mu1"] = row["completeness_env2"] - row["completeness_env1"]
             row["runs"] = env2["runs"]
             ref = thesis.generalization(
                 info.get("method"), trained_on, env2["floorplan"], info.get("train_start")
