@@ -4,12 +4,14 @@
 # e.g. analysis/reproduce.sh reward_comparison short env.floorplan=maze
 # Runs the sweep (two jobs at a time with the joblib launcher; a rerun finishes what is
 # missing), then the analysis notebook on it, and records the command lines and the commit.
+# A study run in pieces (say one seed per invocation) keeps every invocation's command line
+# and wall time in COMMANDS.md. OUT=DIR writes the results elsewhere (default: by study).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 study=$1 budget=$2
 shift 2
 sweep="runs/sweeps/${study}/${budget}"
-out="analysis/results/${study}"
+out="${OUT:-analysis/results/${study}}"
 jobs=${JOBS:-2}
 cmd=(python -m mapexplore "+experiment=${study}" "budget=${budget}" hydra/launcher=joblib
      "hydra.launcher.n_jobs=${jobs}" "$@" -m)
@@ -17,6 +19,8 @@ start=$(date +%s)
 started_at=$(git rev-parse HEAD)
 "${cmd[@]}" || echo "some jobs failed: see ${sweep}/sweep_index.csv"
 end=$(date +%s)
+mkdir -p "${sweep}"
+printf '%s\t%s\t%s\n' "${started_at}" "$((end - start))" "${cmd[*]}" >> "${sweep}/invocations.tsv"
 python -m mapexplore.analysis "${sweep}" --out "${out}"
 cp "${sweep}/sweep_index.csv" "${out}/sweep_index.csv"
 rm -f "${out}/report.ipynb"  # the executed notebook is large; the tables and PNGs are the results
@@ -25,10 +29,17 @@ rm -f "${out}/report.ipynb"  # the executed notebook is large; the tables and PN
   echo
   echo "commit: sweep started at ${started_at}, analysed at $(git rev-parse HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
   echo "machine: $(uname -m), $(nproc) cores; $(python -c 'import torch; print("torch", torch.__version__)')"
-  echo "sweep wall time of this invocation: $((end - start)) s, ${jobs} jobs at a time, for a grid of $(($(wc -l < "${sweep}/sweep_index.csv") - 1)) jobs (jobs completed by an earlier invocation are skipped; each run's own training time is in runs.csv)"
+  echo "grid: $(($(wc -l < "${sweep}/sweep_index.csv") - 1)) jobs in the sweep folder, ${jobs} at a time (jobs completed by an earlier invocation are skipped; each run's own training time is in runs.csv)"
+  echo
+  echo "Invocations, in order (commit they started at, sweep wall time):"
+  echo
+  while IFS=$'\t' read -r commit secs line; do
+    echo "- ${commit:0:7}, ${secs} s: \`${line}\`"
+  done < "${sweep}/invocations.tsv"
+  echo
+  echo "Then the analysis of the whole sweep folder:"
   echo
   echo '```'
-  echo "${cmd[*]}"
   echo "python -m mapexplore.analysis ${sweep} --out ${out}"
   echo '```'
 } > "${out}/COMMANDS.md"
