@@ -23,6 +23,14 @@ mkdir -p "${sweep}"
 printf '%s\t%s\t%s\n' "${started_at}" "$((end - start))" "${cmd[*]}" >> "${sweep}/invocations.tsv"
 python -m mapexplore.analysis "${sweep}" --out "${out}"
 cp "${sweep}/sweep_index.csv" "${out}/sweep_index.csv"
+# each run's episode rows too (a few hundred rows per run), so a run can be checked against
+# another without the sweep folder
+mkdir -p "${out}/episodes"
+for job in "${sweep}"/*/; do
+  if [ -f "${job}episodes.csv" ]; then
+    cp "${job}episodes.csv" "${out}/episodes/$(basename "${job}" | tr ',=' '_-').csv"
+  fi
+done
 rm -f "${out}/report.ipynb"  # the executed notebook is large; the tables and PNGs are the results
 {
   echo "# How these results were made"
