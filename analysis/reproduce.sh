@@ -13,6 +13,11 @@ shift 2
 sweep="runs/sweeps/${study}/${budget}"
 out="${OUT:-analysis/results/${study}}"
 jobs=${JOBS:-2}
+if [ -f "${out}/COMMANDS.md" ] && ! grep -q -- "budget=${budget} " "${out}/COMMANDS.md"; then
+  echo "error: ${out} holds results of another budget (see its COMMANDS.md);" \
+       "set OUT=analysis/results/${study}_${budget} to keep both" >&2
+  exit 2
+fi
 cmd=(python -m mapexplore "+experiment=${study}" "budget=${budget}" hydra/launcher=joblib
      "hydra.launcher.n_jobs=${jobs}" "$@" -m)
 start=$(date +%s)
