@@ -258,3 +258,32 @@ def test_notebook_on_the_smoke_sweep(smoke_sweep, tmp_path):
     assert set(gen["env2"]) == {"apartment2"}
     assert set(pd.read_csv(out / "random_starts.csv")["train_start"]) == {"first", "uniform"}
     assert (out / "report.html").stat().st_size > 10_000
+
+
+def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
+    """``analysis/reproduce.sh`` stops before any sweep when ``OUT`` holds another budget's
+    results, naming the ``OUT`` that keeps both."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "analysis" / "reproduce.sh"
+    out = tmp_path / "reward_comparison"
+    out.mkdir()
+    commands = (
+        "- abc1234, 10 s: `python -m mapexplore +experiment=reward_comparison budget=short "
+        "hydra/launcher=joblib hydra.launcher.n_jobs=2 -m`\n"
+    )
+    (out / "COMMANDS.md").write_text(commands)
+    done = subprocess.run(
+        ["bash", str(script), "reward_comparison", "thesis_176k"],
+        env={**os.environ, "OUT": str(out)},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert "holds results of another budget" in done.stderr
+    assert "OUT=analysis/results/reward_comparison_thesis_176k" in done.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["COMMANDS.md"]  # nothing written
+    assert (out / "COMMANDS.md").read_text() == commands
