@@ -287,3 +287,40 @@ def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
     assert "OUT=analysis/results/reward_comparison_thesis_176k" in done.stderr
     assert sorted(p.name for p in out.iterdir()) == ["COMMANDS.md"]  # nothing written
     assert (out / "COMMANDS.md").read_text() == commands
+
+
+def _build_reproduction_module():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "analysis" / "build_reproduction.py"
+    spec = importlib.util.spec_from_file_location("build_reproduction", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_committed_reproduction_report_is_built_from_the_committed_results():
+    """``analysis/REPRODUCTION.md`` is exactly what its template and ``analysis/results/`` give,
+    and every table the template names exists with the columns it asks for."""
+    build = _build_reproduction_module()
+    text = build.build()
+    assert "no results yet" not in text
+    assert "{{" not in text
+    assert (build.HERE / "REPRODUCTION.md").read_text() == text
+
+
+def test_reproduction_build_rejects_a_column_the_results_do_not_have(tmp_path):
+    build = _build_reproduction_module()
+    (tmp_path / "study").mkdir()
+    pd.DataFrame({"method": ["a"], "completeness_mean": [0.5]}).to_csv(
+        tmp_path / "study" / "table.csv", index=False
+    )
+    template = tmp_path / "t.md"
+    template.write_text("{{study/table|method,completeness_mean}}")
+    assert "0.500" in build.build(template, tmp_path)
+    template.write_text("{{study/table|method,completness_mean}}")
+    with pytest.raises(SystemExit, match=r"no column.*completness_mean"):
+        build.build(template, tmp_path)
+    template.write_text("{{other/table}}")
+    assert "no results yet" in build.build(template, tmp_path)
