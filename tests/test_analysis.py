@@ -323,4 +323,5 @@ def test_reproduction_build_rejects_a_column_the_results_do_not_have(tmp_path):
     with pytest.raises(SystemExit, match=r"no column.*completness_mean"):
         build.build(template, tmp_path)
     template.write_text("{{other/table}}")
-    assert "no results yet" in build.build(template, tmp_path)
+    missing = build.build(template, tmp_path)
+    assert "no results yet" in missing and "other/table.csv" in missing
