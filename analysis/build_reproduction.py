@@ -2,8 +2,10 @@
 
 ``{{study/table}}`` in ``REPRODUCTION.template.md`` becomes the table
 ``analysis/results/<study>/<table>.csv`` in Markdown; ``{{study/table|col,col,...}}`` keeps
-only those columns. So every number in the report comes from a results file, and the files
-come from ``analysis/reproduce.sh``. Run: ``python analysis/build_reproduction.py``.
+only those columns, and ``{{study/table?col=value|...}}`` only the rows whose ``col`` is
+``value`` (say ``?trained_on=maze`` for one plan of a study run on two). So every number in
+the report comes from a results file, and the files come from ``analysis/reproduce.sh``.
+Run: ``python analysis/build_reproduction.py``.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import pandas as pd
 from mapexplore.analysis.tables import to_markdown
 
 HERE = Path(__file__).resolve().parent
-PATTERN = re.compile(r"\{\{([\w/.-]+)(?:\|([\w,]+))?\}\}")
+PATTERN = re.compile(r"\{\{([\w/.-]+)(?:\?(\w+)=([\w.-]+))?(?:\|([\w,]+))?\}\}")
 
 
 def render(match: re.Match, results: Path) -> str:
@@ -25,8 +27,15 @@ def render(match: re.Match, results: Path) -> str:
         shown = path.relative_to(HERE.parent) if path.is_relative_to(HERE.parent) else path
         return f"*(no results yet: `{shown}` is missing)*\n"
     table = pd.read_csv(path)
-    if match.group(2):
-        columns = match.group(2).split(",")
+    _, key, value, columns = match.groups()
+    if key:
+        if key not in table.columns:
+            raise SystemExit(f"error: {path} has no column {key} to select rows by")
+        table = table[table[key].astype(str) == value]
+        if table.empty:
+            return f"*(no results yet: no row of `{path.name}` has {key} = {value})*\n"
+    if columns:
+        columns = columns.split(",")
         unknown = [c for c in columns if c not in table.columns]
         if unknown:
             raise SystemExit(f"error: {path} has no column(s) {', '.join(unknown)}")

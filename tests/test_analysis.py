@@ -325,3 +325,25 @@ def test_reproduction_build_rejects_a_column_the_results_do_not_have(tmp_path):
     template.write_text("{{other/table}}")
     missing = build.build(template, tmp_path)
     assert "no results yet" in missing and "other/table.csv" in missing
+
+
+def test_reproduction_build_selects_rows_by_a_column(tmp_path):
+    """``?col=value`` keeps one plan's rows of a study run on two."""
+    build = _build_reproduction_module()
+    (tmp_path / "study").mkdir()
+    pd.DataFrame(
+        {
+            "method": ["a", "a"],
+            "trained_on": ["maze", "apartment"],
+            "completeness_mean": [0.25, 0.75],
+        }
+    ).to_csv(tmp_path / "study" / "table.csv", index=False)
+    template = tmp_path / "t.md"
+    template.write_text("{{study/table?trained_on=maze|method,completeness_mean}}")
+    text = build.build(template, tmp_path)
+    assert "0.250" in text and "0.750" not in text and "apartment" not in text
+    template.write_text("{{study/table?trained_on=apartment2|method}}")
+    assert "no row of `table.csv` has trained_on = apartment2" in build.build(template, tmp_path)
+    template.write_text("{{study/table?plan=maze|method}}")
+    with pytest.raises(SystemExit, match="no column plan"):
+        build.build(template, tmp_path)
