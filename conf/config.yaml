@@ -18,6 +18,9 @@ dry_run: false                 # multirun: list the jobs (and write sweep_index.
 threads: null                  # torch threads per job (null: all cores, shared among parallel jobs)
 checkpoint: null               # eval: the latest.pt / best.pt to evaluate
 resume: false                  # train: continue from <run dir>/latest.pt if it exists
+reuse_training: null           # train: a runs/ tree; a finished run in it trained with this
+                               # job's config (all but eval, study, logger, ...) is taken as
+                               # this job's training, and only eval.plans are evaluated
 seed: 0
 device: auto                   # auto | cpu | cuda
 train:
@@ -53,7 +56,7 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [experiment, budget, dry_run, threads, resume]
+        exclude_keys: [experiment, budget, dry_run, threads, resume, reuse_training]
   callbacks:
     sweep_index:
       _target_: mapexplore.sweeps.SweepIndex

@@ -105,6 +105,18 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         return json.loads((out_dir / "summary.json").read_text())
     if cfg.algo.get("name") == "frontier":  # nothing to learn: the train-then-evaluate job
         return _frontier_job(cfg, out_dir)
+    if cfg.get("reuse_training"):
+        root = Path(str(cfg.reuse_training)).expanduser()
+        if not root.is_dir():
+            raise ConfigError(f"reuse_training={root}: no such directory")
+        source = find_reusable_run(cfg, root, exclude=out_dir)
+        if source is not None:
+            return _reused_job(cfg, out_dir, source)
+        log.warning(
+            "reuse_training=%s: no finished run there was trained with this job's config; "
+            "training it",
+            root,
+        )
     seed, budget = int(cfg.seed), cfg.budget
     torch.manual_seed(seed)
     np.random.seed(seed % 2**32)  # noqa: NPY002 - only libraries that use the global state
@@ -327,6 +339,97 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         train_time,
         summary["eval_map_completeness"],
     )
+    return summary
+
+
+#: Top-level config keys that do not change what a run learns; ``reuse_training`` compares
+#: every other key (env, reward, algo, budget, seed, features, ...).
+NOT_TRAINING = (
+    "mode",
+    "study",
+    "dry_run",
+    "threads",
+    "checkpoint",
+    "resume",
+    "reuse_training",
+    "device",
+    "eval",
+    "logger",
+    "rollout",
+)
+
+
+def training_config(cfg: DictConfig | dict) -> dict:
+    """The part of a (resolved) config that decides what a run learns."""
+    data = cfg if isinstance(cfg, dict) else OmegaConf.to_container(cfg, resolve=True)
+    return {k: v for k, v in data.items() if k not in NOT_TRAINING}
+
+
+def find_reusable_run(cfg: DictConfig, root: Path, exclude: Path | None = None) -> Path | None:
+    """A finished training run under ``root`` (its ``summary.json`` and ``latest.pt`` exist)
+    whose checkpoint was trained with ``cfg``'s training config, or ``None``."""
+    want = training_config(cfg)
+    skip = Path(exclude).resolve() if exclude is not None else None
+    for ckpt in sorted(Path(root).rglob("latest.pt")):
+        run = ckpt.parent
+        if run.resolve() == skip or not (run / "summary.json").is_file():
+            continue
+        try:
+            state = torch.load(ckpt, weights_only=False, map_location="cpu")
+        except Exception:  # not one of our checkpoints: not a candidate
+            continue
+        if isinstance(state, dict) and training_config(state.get("config") or {}) == want:
+            return run
+    return None
+
+
+#: What a reused run's directory keeps of its source (the training's outputs, not its
+#: Hydra files, logs, status, summary or replay buffer).
+REUSED_FILES = ("latest.pt", "best.pt", "eval_trajectories.csv", "best_eval")
+
+
+def _reused_job(cfg: DictConfig, out_dir: Path, source: Path) -> dict:
+    """``reuse_training``: take ``source``'s training (checkpoints, final test, its episode
+    rows but its transfer ones) as this job's and evaluate only ``eval.plans``; the rows
+    are those the job would have written had it trained itself (same seed, same policy)."""
+    import csv
+    import shutil
+
+    from mapexplore.envs.factory import make_env
+    from mapexplore.evaluation import (
+        eval_plans,
+        evaluate_on,
+        finish_evaluation,
+        load_policy,
+        make_writer,
+    )
+
+    log.info("reusing the training of %s (same training config)", source)
+    for path in sorted(source.iterdir()):
+        if path.is_file() and path.name.startswith(REUSED_FILES):
+            shutil.copy2(path, out_dir / path.name)
+    with open(source / "episodes.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        fields, rows = reader.fieldnames, [r for r in reader if r.get("eval_set") != "transfer"]
+    with open(out_dir / "episodes.csv", "w", newline="") as f:
+        out = csv.DictWriter(f, fieldnames=fields)
+        out.writeheader()
+        out.writerows(rows)
+    summary = json.loads((source / "summary.json").read_text())
+    policy, info, frames = load_policy(
+        OmegaConf.merge(cfg, {"checkpoint": str(out_dir / "latest.pt")})
+    )
+    probe = make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=0)
+    writer = make_writer(probe, out_dir, int(cfg.seed))
+    writer.count = {phase: sum(r["phase"] == phase for r in rows) for phase in writer.count}
+    transfer = []
+    for other in eval_plans(cfg):
+        transfer += evaluate_on(cfg, policy, writer, frames, out_dir, plan=other)
+    writer.close()
+    if transfer:
+        finish_evaluation(transfer, {"algo": info["algo"]}, out_dir)
+    summary.update(transfer=_per_plan(transfer), reused_training=str(source))
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
 
 

@@ -406,6 +406,58 @@ def test_eval_a_checkpoint_on_a_plan_it_was_not_trained_on(tmp_path):
     assert "mode=eval needs checkpoint=PATH" in missing.stderr + missing.stdout
 
 
+def test_reuse_training_gives_the_rows_of_a_job_that_trained_itself(tmp_path):
+    """``reuse_training`` takes a finished run trained with the same config and evaluates
+    only ``eval.plans``: every row equals what a job that trained itself writes."""
+    transfer = ("eval.plans=[apartment2]", "eval.starts=all")
+    source = _train(tmp_path / "source")  # trained and tested, no transfer
+    whole = _train(tmp_path / "whole", *transfer)
+    reused = _train(tmp_path / "reused", *transfer, f"reuse_training={tmp_path / 'source'}")
+    summary = json.loads((reused / "summary.json").read_text())
+    assert summary["reused_training"] == str(source)
+    assert summary["transfer"] == json.loads((whole / "summary.json").read_text())["transfer"]
+
+    def rows(out):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in _rows(out)]
+
+    assert any(r["floorplan"] == "apartment2" for r in rows(reused))
+    assert rows(reused) == rows(whole)
+    assert (reused / "latest.pt").is_file() and (reused / "best_eval_map.png").is_file()
+    # reusing the reused run again (its transfer rows replaced) gives the same rows
+    again = _train(tmp_path / "again", *transfer, f"reuse_training={reused}")
+    assert rows(again) == rows(whole)
+    # only a run trained with the same config is taken: another seed or reward is not
+    from hydra import compose, initialize_config_dir
+
+    from mapexplore.config import register_resolvers
+    from mapexplore.train import find_reusable_run
+
+    register_resolvers()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        same = compose("config", overrides=["budget=smoke", "eval.plans=[apartment2]"])
+        assert find_reusable_run(same, source) == source
+        assert find_reusable_run(same, source, exclude=source) is None  # not itself
+        for extra in ("seed=1", "reward=oracle"):
+            cfg = compose("config", overrides=["budget=smoke", extra])
+            assert find_reusable_run(cfg, source) is None, extra
+    missing = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mapexplore",
+            "budget=smoke",
+            f"reuse_training={tmp_path / 'nowhere'}",
+            f"hydra.run.dir={tmp_path / 'x'}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert missing.returncode == 2
+    assert "reuse_training=" in missing.stdout + missing.stderr
+    assert "no such directory" in missing.stdout + missing.stderr
+
+
 @pytest.mark.parametrize("algo", ["ddpg", "frontier"])
 def test_train_then_evaluate_transfer_in_one_job(tmp_path, algo):
     out = _train(tmp_path, f"algo={algo}", "eval.plans=[apartment2]", "eval.starts=all")
