@@ -165,11 +165,13 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     n_steps = int(getattr(params, "n_steps", 1))
     multistep = MultiStep(params.gamma, n_steps) if n_steps > 1 else None
     logger = make_logger(cfg, out_dir)
-    done_frames, losses, recent = 0, {}, []
+    done_frames, losses, recent, saved_at = 0, {}, [], -1
+    trained_s = 0.0  # training time before a resume (checkpoints carry it on)
     next_eval, best = int(budget.eval_every), -1.0
 
     def save(path_name: str, full: bool = False) -> None:
         """Write a checkpoint atomically; ``full`` adds what resuming needs."""
+        nonlocal saved_at
         state = {
             "algo": name,
             "obs_dim": obs_dim,
@@ -185,7 +187,9 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
                 next_eval=next_eval,
                 torch_rng=torch.get_rng_state(),
                 resume_seed=seed + done_frames,
+                train_time_s=trained_s + time.time() - t0,
             )
+            saved_at = done_frames
         tmp = out_dir / f".{path_name}.tmp"
         torch.save(state, tmp)
         tmp.replace(out_dir / path_name)
@@ -199,24 +203,28 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         agent.load_state_dict(state["agent"])
         buffer.loads(out_dir / "replay")
         done_frames, best, next_eval = state["frames"], state["best"], state["next_eval"]
+        trained_s = float(state.get("train_time_s", 0.0))
         writer.truncate(state["episodes"])
+        _truncate_trajectories(out_dir / "eval_trajectories.csv", writer.count["eval"])
         torch.set_rng_state(state["torch_rng"])
         env.set_seed(int(state["resume_seed"]))
         log.info(
             "resumed %s at frame %d (%d train episodes)", ckpt, done_frames, writer.count["train"]
         )
-    collector = Collector(
-        env,
-        agent.explore,
-        frames_per_batch=int(budget.frames_per_batch),
-        total_frames=max(frames - done_frames, 1),
-        init_random_frames=max(int(budget.init_random_frames) - done_frames, 0),
-        device=device,
-    )
+    collector = None
+    if done_frames < frames:  # a run resumed after its training ended goes on to its tests
+        collector = Collector(
+            env,
+            agent.explore,
+            frames_per_batch=int(budget.frames_per_batch),
+            total_frames=frames - done_frames,
+            init_random_frames=max(int(budget.init_random_frames) - done_frames, 0),
+            device=device,
+        )
 
     t0 = time.time()
     bar = tqdm(total=frames, initial=done_frames, desc="train", unit="frame", dynamic_ncols=True)
-    for data in collector:
+    for data in collector or ():
         n = data.numel()
         done_frames += n
         stored = multistep(data) if multistep is not None else data
@@ -278,8 +286,13 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
                 refresh=False,
             )
     bar.close()
-    collector.shutdown()
-    train_time = time.time() - t0
+    if collector is not None:
+        collector.shutdown()
+    train_time = trained_s + time.time() - t0
+    if saved_at != done_frames:  # the end of training: a run killed from here on is re-tested
+        save("latest.pt", full=True)
+    # the final test starts the eval env's stream afresh, so a resumed run tests the same way
+    eval_env.set_seed(seed + 10_000)
 
     gif = str((cfg.get("eval") or {}).get("gif", "best"))
     eval_rows = evaluate(
@@ -294,7 +307,6 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     final = float(np.mean([r["map_completeness"] for r in eval_rows])) if eval_rows else -1.0
     if final > best:
         save("best.pt")
-    save("latest.pt", full=True)
     source = AgentPolicy(agent_cls, params, agent, obs_dim, out_dir / "latest.pt")
     transfer = []
     for other in eval_plans(cfg):  # transfer: the same policy on other plans and starts
@@ -431,6 +443,16 @@ def _reused_job(cfg: DictConfig, out_dir: Path, source: Path) -> dict:
     summary.update(transfer=_per_plan(transfer), reused_training=str(source))
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary
+
+
+def _truncate_trajectories(path: Path, episodes: int) -> None:
+    """Keep the poses of the first ``episodes`` evaluation episodes (a resumed run redoes the
+    tests after its checkpoint, so their poses are not written twice)."""
+    if not path.is_file():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    kept = lines[:1] + [line for line in lines[1:] if int(line.split(",")[2]) < episodes]
+    path.write_text("".join(kept))
 
 
 def _per_plan(rows: list[dict]) -> dict:

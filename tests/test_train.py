@@ -337,6 +337,29 @@ def test_kill_and_resume_keeps_episode_rows_continuous(tmp_path):
     assert len(_rows(out)) == len(rows)
 
 
+def test_resume_after_training_ended_only_tests_again(tmp_path):
+    """A run killed after its last training batch (in its final test or its transfer
+    evaluations) resumes into its tests: no frame is trained twice, no row or pose written
+    twice, and the rows are those of the uninterrupted run."""
+    args = ("eval.plans=[apartment2]", "eval.starts=all", "resume=true")
+    out = _train(tmp_path, *args)
+    first, poses = _rows(out), (out / "eval_trajectories.csv").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    (out / "summary.json").unlink()  # killed before the run finished
+    _train(tmp_path, *args)
+    again = json.loads((out / "summary.json").read_text())
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+    assert strip(_rows(out)) == strip(first)
+    assert (out / "eval_trajectories.csv").read_text() == poses
+    assert again["frames"] == summary["frames"]
+    assert again["transfer"] == summary["transfer"]
+    # the training time counts the training before the resume, not only this process's
+    assert again["train_time_s"] >= 0.5 * summary["train_time_s"]
+
+
 def test_checkpoint_of_another_layout_is_refused(tmp_path):
     import shutil
 
