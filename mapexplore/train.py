@@ -427,6 +427,10 @@ def _reused_job(cfg: DictConfig, out_dir: Path, source: Path) -> dict:
         out = csv.DictWriter(f, fieldnames=fields)
         out.writeheader()
         out.writerows(rows)
+    # poses of the kept tests only (a source with transfer rows has their poses too)
+    _truncate_trajectories(
+        out_dir / "eval_trajectories.csv", sum(r["phase"] == "eval" for r in rows)
+    )
     summary = json.loads((source / "summary.json").read_text())
     policy, info, frames = load_policy(
         OmegaConf.merge(cfg, {"checkpoint": str(out_dir / "latest.pt")})

@@ -449,6 +449,9 @@ def test_reuse_training_gives_the_rows_of_a_job_that_trained_itself(tmp_path):
     # reusing the reused run again (its transfer rows replaced) gives the same rows
     again = _train(tmp_path / "again", *transfer, f"reuse_training={reused}")
     assert rows(again) == rows(whole)
+    for out in (reused, again):
+        poses = (out / "eval_trajectories.csv").read_text()
+        assert poses == (whole / "eval_trajectories.csv").read_text()
     # only a run trained with the same config is taken: another seed or reward is not
     from hydra import compose, initialize_config_dir
 
