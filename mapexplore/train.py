@@ -204,8 +204,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         buffer.loads(out_dir / "replay")
         done_frames, best, next_eval = state["frames"], state["best"], state["next_eval"]
         trained_s = float(state.get("train_time_s", 0.0))
-        writer.truncate(state["episodes"])
-        _truncate_trajectories(out_dir / "eval_trajectories.csv", writer.count["eval"])
+        _keep_records(writer, state["episodes"])
         torch.set_rng_state(state["torch_rng"])
         env.set_seed(int(state["resume_seed"]))
         log.info(
@@ -397,7 +396,7 @@ def find_reusable_run(cfg: DictConfig, root: Path, exclude: Path | None = None) 
 
 #: What a reused run's directory keeps of its source (the training's outputs, not its
 #: Hydra files, logs, status, summary or replay buffer).
-REUSED_FILES = ("latest.pt", "best.pt", "eval_trajectories.csv", "best_eval")
+REUSED_FILES = ("episodes.csv", "latest.pt", "best.pt", "eval_trajectories.csv", "best_eval")
 
 
 def _reused_job(cfg: DictConfig, out_dir: Path, source: Path) -> dict:
@@ -420,24 +419,15 @@ def _reused_job(cfg: DictConfig, out_dir: Path, source: Path) -> dict:
     for path in sorted(source.iterdir()):
         if path.is_file() and path.name.startswith(REUSED_FILES):
             shutil.copy2(path, out_dir / path.name)
-    with open(source / "episodes.csv", newline="") as f:
-        reader = csv.DictReader(f)
-        fields, rows = reader.fieldnames, [r for r in reader if r.get("eval_set") != "transfer"]
-    with open(out_dir / "episodes.csv", "w", newline="") as f:
-        out = csv.DictWriter(f, fieldnames=fields)
-        out.writeheader()
-        out.writerows(rows)
-    # poses of the kept tests only (a source with transfer rows has their poses too)
-    _truncate_trajectories(
-        out_dir / "eval_trajectories.csv", sum(r["phase"] == "eval" for r in rows)
-    )
+    with open(out_dir / "episodes.csv", newline="") as f:  # transfer rows come last
+        kept = [r for r in csv.DictReader(f) if r.get("eval_set") != "transfer"]
     summary = json.loads((source / "summary.json").read_text())
     policy, info, frames = load_policy(
         OmegaConf.merge(cfg, {"checkpoint": str(out_dir / "latest.pt")})
     )
     probe = make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=0)
     writer = make_writer(probe, out_dir, int(cfg.seed))
-    writer.count = {phase: sum(r["phase"] == phase for r in rows) for phase in writer.count}
+    _keep_records(writer, {phase: sum(r["phase"] == phase for r in kept) for phase in writer.count})
     transfer = []
     for other in eval_plans(cfg):
         transfer += evaluate_on(cfg, policy, writer, frames, out_dir, plan=other)
@@ -449,12 +439,16 @@ def _reused_job(cfg: DictConfig, out_dir: Path, source: Path) -> dict:
     return summary
 
 
-def _truncate_trajectories(path: Path, episodes: int) -> None:
-    """Keep the poses of the first ``episodes`` evaluation episodes (a resumed run redoes the
-    tests after its checkpoint, so their poses are not written twice)."""
+def _keep_records(writer, counts: dict[str, int]) -> None:
+    """Keep the first ``counts[phase]`` episode rows of each phase and the poses of the kept
+    evaluation episodes in ``eval_trajectories.csv`` (a resumed or reused run writes the
+    tests after that point again, so neither rows nor poses are doubled)."""
+    writer.truncate(counts)
+    path = writer.path.parent / "eval_trajectories.csv"
     if not path.is_file():
         return
     lines = path.read_text().splitlines(keepends=True)
+    episodes = writer.count["eval"]
     kept = lines[:1] + [line for line in lines[1:] if int(line.split(",")[2]) < episodes]
     path.write_text("".join(kept))
 

@@ -466,18 +466,8 @@ def test_reuse_training_gives_the_rows_of_a_job_that_trained_itself(tmp_path):
         for extra in ("seed=1", "reward=oracle"):
             cfg = compose("config", overrides=["budget=smoke", extra])
             assert find_reusable_run(cfg, source) is None, extra
-    missing = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "mapexplore",
-            "budget=smoke",
-            f"reuse_training={tmp_path / 'nowhere'}",
-            f"hydra.run.dir={tmp_path / 'x'}",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
+    missing = run_app(
+        "budget=smoke", f"reuse_training={tmp_path / 'nowhere'}", f"hydra.run.dir={tmp_path / 'x'}"
     )
     assert missing.returncode == 2
     assert "reuse_training=" in missing.stdout + missing.stderr
