@@ -29,6 +29,7 @@ from pathlib import Path
 import pandas as pd
 
 from mapexplore.analysis import figures, load_runs, tables
+from mapexplore.analysis.load import export_records
 
 RUNS = [Path(p) for p in os.environ.get("MAPEXPLORE_RUNS", "runs").split(os.pathsep) if p]
 OUT = Path(os.environ.get("MAPEXPLORE_ANALYSIS_OUT", "analysis/out"))
@@ -47,9 +48,12 @@ def publish(name, table):
 
 
 def draw(name, fig):
-    """Write a figure as PNG (figures without data are skipped and not listed)."""
+    """Write a figure as PNG (figures without data are skipped, not listed, and an older PNG
+    of that name is removed so that ``OUT`` never shows a figure of other runs)."""
     if figures.save(fig, OUT / f"{name}.png") is not None:
         outputs["figures"].append(name)
+    else:
+        (OUT / f"{name}.png").unlink(missing_ok=True)
 
 
 # %% [markdown]
@@ -141,9 +145,19 @@ for (method, plan), _ in transfer.groupby(["method", "floorplan"]):
 # ## The final SLAM map of the best run
 
 # %%
-if len(finals):
-    best = finals.sort_values("map_completeness", ascending=False).iloc[0]
+mapped = finals[[runs.record(r, "best_eval_map.png") is not None for r in finals["run"]]]
+if len(mapped):
+    best = mapped.sort_values("map_completeness", ascending=False).iloc[0]
     draw("final_map_best_run", figures.final_map(runs, best["run"]))
+
+# %% [markdown]
+# ## The runs' records
+# Each run's episode rows, the poses of its final and transfer tests and its best test's
+# map go into ``OUT`` as well (``episodes/``, ``trajectories/``, ``maps/``), so the folder
+# can be analysed again, alone or together with new runs, without the runs tree.
+
+# %%
+export_records(runs, OUT)
 
 # %%
 (OUT / "manifest.json").write_text(json.dumps(outputs, indent=2))

@@ -5,12 +5,16 @@
 # Runs the sweep (two jobs at a time with the joblib launcher; a rerun finishes what is
 # missing), then the analysis notebook on it, and records the command lines and the commit.
 # A study run in pieces (say one seed per invocation) keeps every invocation's command line
-# and wall time in COMMANDS.md. OUT=DIR writes the results elsewhere (default: by study).
+# and wall time in COMMANDS.md. The results folder keeps each run's records, and the analysis
+# reads it together with the sweep folder, so a piece run on a machine without the earlier
+# pieces' runs/ still adds to one set of results (a run in the sweep folder wins over its
+# earlier copy). OUT=DIR writes the results elsewhere (default: by study); SWEEP=DIR puts the
+# sweep folder elsewhere (default: runs/sweeps/<study>/<budget>).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 study=$1 budget=$2
 shift 2
-sweep="runs/sweeps/${study}/${budget}"
+sweep="${SWEEP:-runs/sweeps/${study}/${budget}}"
 out="${OUT:-analysis/results/${study}}"
 jobs=${JOBS:-2}
 if [ -f "${out}/COMMANDS.md" ] && ! grep -q -- "budget=${budget} " "${out}/COMMANDS.md"; then
@@ -19,41 +23,49 @@ if [ -f "${out}/COMMANDS.md" ] && ! grep -q -- "budget=${budget} " "${out}/COMMA
   exit 2
 fi
 cmd=(python -m mapexplore "+experiment=${study}" "budget=${budget}" hydra/launcher=joblib
-     "hydra.launcher.n_jobs=${jobs}" "$@" -m)
+     "hydra.launcher.n_jobs=${jobs}" "$@")
+if [ -n "${SWEEP:-}" ]; then cmd+=("hydra.sweep.dir=${sweep}"); fi
+cmd+=(-m)
 start=$(date +%s)
 started_at=$(git rev-parse HEAD)
 "${cmd[@]}" || echo "some jobs failed: see ${sweep}/sweep_index.csv"
 end=$(date +%s)
-mkdir -p "${sweep}"
-printf '%s\t%s\t%s\n' "${started_at}" "$((end - start))" "${cmd[*]}" >> "${sweep}/invocations.tsv"
-python -m mapexplore.analysis "${sweep}" --out "${out}"
-cp "${sweep}/sweep_index.csv" "${out}/sweep_index.csv"
-# each run's episode rows too (a few hundred rows per run), so a run can be checked against
-# another without the sweep folder
-mkdir -p "${out}/episodes"
-for job in "${sweep}"/*/; do
-  if [ -f "${job}episodes.csv" ]; then
-    cp "${job}episodes.csv" "${out}/episodes/$(basename "${job}" | tr ',=' '_-').csv"
-  fi
-done
+mkdir -p "${sweep}" "${out}"
+printf '%s\t%s\t%s\n' "${started_at}" "$((end - start))" "${cmd[*]}" >> "${out}/invocations.tsv"
+earlier=()
+if [ -f "${out}/runs.csv" ]; then earlier=("${out}"); fi
+python -m mapexplore.analysis "${sweep}" "${earlier[@]}" --out "${out}"
+# the sweep's job index, its rows added to (or replacing) those of earlier pieces
+python - "${sweep}/sweep_index.csv" "${out}/sweep_index.csv" <<'PY'
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+new, kept = map(Path, sys.argv[1:])
+frames = [pd.read_csv(p) for p in (kept, new) if p.is_file()]
+if frames:
+    index = pd.concat(frames).drop_duplicates("job_dir", keep="last").sort_values("job_dir")
+    index.to_csv(kept, index=False)
+PY
 rm -f "${out}/report.ipynb"  # the executed notebook is large; the tables and PNGs are the results
 {
   echo "# How these results were made"
   echo
   echo "commit: sweep started at ${started_at}, analysed at $(git rev-parse HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
   echo "machine: $(uname -m), $(nproc) cores; $(python -c 'import torch; print("torch", torch.__version__)')"
-  echo "grid: $(($(wc -l < "${sweep}/sweep_index.csv") - 1)) jobs in the sweep folder, ${jobs} at a time (jobs completed by an earlier invocation are skipped; each run's own training time is in runs.csv)"
+  echo "grid: $(($(wc -l < "${out}/sweep_index.csv") - 1)) jobs, ${jobs} at a time (jobs completed by an earlier invocation are skipped; each run's own training time is in runs.csv)"
   echo
   echo "Invocations, in order (commit they started at, sweep wall time):"
   echo
   while IFS=$'\t' read -r commit secs line; do
     echo "- ${commit:0:7}, ${secs} s: \`${line}\`"
-  done < "${sweep}/invocations.tsv"
+  done < "${out}/invocations.tsv"
   echo
-  echo "Then the analysis of the whole sweep folder:"
+  echo "Then the analysis of the sweep folder with the earlier pieces' records:"
   echo
   echo '```'
-  echo "python -m mapexplore.analysis ${sweep} --out ${out}"
+  echo "python -m mapexplore.analysis ${sweep} ${earlier[*]} --out ${out}"
   echo '```'
 } > "${out}/COMMANDS.md"
 echo "results in ${out}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -259,6 +260,57 @@ def test_notebook_on_the_smoke_sweep(smoke_sweep, tmp_path):
     assert set(pd.read_csv(out / "random_starts.csv")["train_start"]) == {"first", "uniform"}
     assert (out / "report.html").stat().st_size > 10_000
 
+    # the results folder keeps each run's records, so it is analysed again without the sweep
+    # and gives the same tables and figures
+    again = tmp_path / "again"
+    run_notebook([out], again)
+    assert json.loads((again / "manifest.json").read_text()) == manifest
+    for name in expected_tables - {"runs"}:
+        pd.testing.assert_frame_equal(
+            pd.read_csv(again / f"{name}.csv"), pd.read_csv(out / f"{name}.csv"), obj=name
+        )
+    runs_again = pd.read_csv(again / "runs.csv")
+    assert sorted(runs_again["run"]) == sorted(pd.read_csv(out / "runs.csv")["run"])
+
+
+def test_a_results_folder_loads_like_its_runs_and_a_new_run_wins_over_its_copy(tree, tmp_path):
+    """A results folder (``runs.csv`` plus :func:`export_records`) loads as the tree it came
+    from; loaded beside a runs tree holding a rerun of one of its runs, the rerun's rows
+    replace the copy's and the other runs come from the folder."""
+    from mapexplore.analysis.load import export_records
+
+    full = load_runs(tree)
+    out = tmp_path / "results"
+    out.mkdir()
+    full.runs.to_csv(out / "runs.csv", index=False)
+    export_records(full, out)
+    kept = load_runs(out)
+    assert set(kept.kept) == set(full.runs["run"])
+    for table in (tables.final_performance, tables.generalization, tables.convergence):
+        pd.testing.assert_frame_equal(table(kept.episodes), table(full.episodes))
+
+    rerun = tmp_path / "new"
+    shutil.copytree(tree / "sweep" / "s1", rerun / "sweep" / "s1")
+    eps = pd.read_csv(rerun / "sweep" / "s1" / "episodes.csv")
+    eps.loc[eps["phase"] == "eval", "map_completeness"] = 0.5
+    eps.to_csv(rerun / "sweep" / "s1" / "episodes.csv", index=False)
+    both = load_runs(out, rerun)  # the order of the roots does not matter
+    assert sorted(both.runs["run"]) == sorted(full.runs["run"])
+    assert set(both.kept) == set(full.runs["run"]) - {"sweep/s1"}
+    s1 = both.episodes[(both.episodes["run"] == "sweep/s1") & (both.episodes["phase"] == "eval")]
+    assert (s1["map_completeness"] == 0.5).all()
+    s0 = both.episodes[both.episodes["run"] == "sweep/s0"]
+    pd.testing.assert_frame_equal(
+        s0.reset_index(drop=True),
+        full.episodes[full.episodes["run"] == "sweep/s0"].reset_index(drop=True),
+        check_dtype=False,
+    )
+
+    (out / "episodes" / "sweep__s0.csv").unlink()
+    broken = load_runs(out)
+    assert "sweep/s0" not in set(broken.runs["run"])
+    assert any("sweep/s0" in why for _, why in broken.skipped)
+
 
 def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
     """``analysis/reproduce.sh`` stops before any sweep when ``OUT`` holds another budget's
@@ -287,6 +339,40 @@ def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
     assert "OUT=analysis/results/reward_comparison_thesis_176k" in done.stderr
     assert sorted(p.name for p in out.iterdir()) == ["COMMANDS.md"]  # nothing written
     assert (out / "COMMANDS.md").read_text() == commands
+
+
+def test_reproduce_adds_a_piece_to_the_results_of_a_sweep_folder_since_lost(tmp_path):
+    """A study run in two pieces whose first sweep folder is gone before the second (a new
+    machine): the results hold both pieces' runs, records and command lines."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "analysis" / "reproduce.sh"
+    out, sweep = tmp_path / "results", tmp_path / "sweep"
+    env = {**os.environ, "OUT": str(out), "SWEEP": str(sweep), "WANDB_MODE": "disabled"}
+    for seed in (0, 1):
+        args = ["smoke", "smoke", "method=frontier", "env.start=first", f"seed={seed}"]
+        done = subprocess.run(
+            ["bash", str(script), *args],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert done.returncode == 0, done.stderr[-3000:]
+        assert "some jobs failed" not in done.stdout
+        shutil.rmtree(sweep)  # the piece's runs are gone; only the results folder stays
+    runs = pd.read_csv(out / "runs.csv")
+    assert sorted(runs["seed"]) == [0, 1]
+    assert sorted(pd.read_csv(out / "sweep_index.csv")["job_dir"]) == sorted(runs["run"])
+    for folder in ("episodes", "trajectories", "maps"):
+        assert len(list((out / folder).iterdir())) == 2, folder
+    commands = (out / "COMMANDS.md").read_text()
+    assert "seed=0" in commands and "seed=1" in commands
+    assert len((out / "invocations.tsv").read_text().splitlines()) == 2
+    finals = pd.read_csv(out / "test_performance.csv")
+    assert finals.loc[finals["method"] == "frontier", "runs"].item() == 2
 
 
 def _build_reproduction_module():

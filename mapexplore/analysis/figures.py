@@ -72,8 +72,8 @@ def learning_curves(runs: Runs, window: int = 10, trained_on: str | None = None)
 def _trajectories(runs: Runs) -> pd.DataFrame:
     frames = []
     for run in runs.runs["run"]:
-        path = runs.run_dir(run) / "eval_trajectories.csv"
-        if not path.is_file():
+        path = runs.record(run, "eval_trajectories.csv")
+        if path is None:
             continue
         try:
             t = pd.read_csv(path)
@@ -86,16 +86,28 @@ def _trajectories(runs: Runs) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
+def _best_posed(runs: Runs, traj: pd.DataFrame, plan, eval_set: str, title: str):
+    """The best episodes of the runs whose poses were kept, and ``title`` saying how many
+    runs with such episodes were left out for want of poses (runs reloaded from a results
+    folder that had not kept them)."""
+    posed = set(traj["run"]) if len(traj) else set()
+    left_out = len(set(_tests(runs, plan, eval_set)["run"]) - posed)
+    best = best_episodes(runs, plan=plan, eval_set=eval_set, among=posed)
+    return best, title + (f" ({left_out} runs without kept poses left out)" if left_out else "")
+
+
 def completeness_over_episode(runs: Runs, plan: str | None = None):
     """Fig. 5.5a: map completeness over the steps of the best final test episode of each
     method (needs the ``map_completeness`` column of ``eval_trajectories.csv``)."""
     traj = _trajectories(runs)
     if traj.empty or "map_completeness" not in traj.columns:
         return None
-    best = best_episodes(runs, plan=plan, eval_set="final")
+    where = plan or "each plan"
+    best, title = _best_posed(runs, traj, plan, "final", f"best final test per method on {where}")
     if best.empty:
         return None
     fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.set_title(title, fontsize=8)
     for _, b in best.iterrows():
         t = traj[(traj["run"] == b["run"]) & (traj["episode"] == b["episode"])]
         ax.plot(t["t"], t["map_completeness"], label=f"{b['method']} ({b['floorplan']})")
@@ -136,11 +148,19 @@ def curiosity_grid(table: pd.DataFrame):
     return fig
 
 
-def best_episodes(runs: Runs, plan: str | None = None, eval_set: str = "final") -> pd.DataFrame:
-    """The best evaluation episode per method and plan: highest completeness, then shortest."""
+def _tests(runs: Runs, plan: str | None, eval_set: str) -> pd.DataFrame:
     ev = runs.episodes[(runs.episodes["phase"] == "eval") & (runs.episodes["eval_set"] == eval_set)]
-    if plan is not None:
-        ev = ev[ev["floorplan"] == plan]
+    return ev if plan is None else ev[ev["floorplan"] == plan]
+
+
+def best_episodes(
+    runs: Runs, plan: str | None = None, eval_set: str = "final", among=None
+) -> pd.DataFrame:
+    """The best evaluation episode per method and plan: highest completeness, then shortest
+    (of the runs ``among`` when given)."""
+    ev = _tests(runs, plan, eval_set)
+    if among is not None:
+        ev = ev[ev["run"].isin(among)]
     if ev.empty:
         return ev
     ev = ev.sort_values(["map_completeness", "trajectory_length_m"], ascending=[False, True])
@@ -164,8 +184,10 @@ def best_trajectories(runs: Runs, plan: str, eval_set: str = "final"):
     """Fig. 5.3 / 5.7: the best episode of every method (frontier included) drawn on
     ``plan`` with its length."""
     traj = _trajectories(runs)
-    best = best_episodes(runs, plan=plan, eval_set=eval_set)
-    if traj.empty or best.empty:
+    if traj.empty:
+        return None
+    best, title = _best_posed(runs, traj, plan, eval_set, f"best {eval_set} episodes on {plan}")
+    if best.empty:
         return None
     fig, ax = plt.subplots(figsize=(6, 5))
     _draw_plan(ax, plan)
@@ -177,7 +199,7 @@ def best_trajectories(runs: Runs, plan: str, eval_set: str = "final"):
             lw=1.2,
             label=f"{b['method']}: {b['trajectory_length_m']:.2f} m, {b['map_completeness']:.0%}",
         )
-    ax.set_title(f"best {eval_set} episodes on {plan}")
+    ax.set_title(title, fontsize=8)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     return fig
@@ -194,7 +216,10 @@ def per_start_trajectories(runs: Runs, method: str, plan: str):
         & (ev["method"] == method)
         & (ev["floorplan"] == plan)
     ]
-    if traj.empty or ev.empty:
+    if traj.empty:
+        return None
+    ev = ev[ev["run"].isin(set(traj["run"]))]
+    if ev.empty:
         return None
     ev = ev.sort_values(["map_completeness", "trajectory_length_m"], ascending=[False, True])
     fig, ax = plt.subplots(figsize=(6, 5))
@@ -212,8 +237,8 @@ def final_map(runs: Runs, run: str):
     """The final SLAM map of a run's best evaluation episode (``best_eval_map.png``)."""
     from PIL import Image
 
-    path = runs.run_dir(run) / "best_eval_map.png"
-    if not path.is_file():
+    path = runs.record(run, "best_eval_map.png")
+    if path is None:
         return None
     fig, ax = plt.subplots(figsize=(5, 4))
     ax.imshow(np.asarray(Image.open(path)), cmap="gray")

@@ -6,6 +6,12 @@ group choices in ``.hydra/hydra.yaml``) onto every episode row, reads ``summary.
 sweep's ``job_status.json`` when present. Broken runs (an unreadable or column-less
 ``episodes.csv``, an unreadable config) are skipped and listed in :attr:`Runs.skipped`, never
 a crash; a path with no runs at all raises :class:`NoRunsError`.
+
+A *results folder* (what ``python -m mapexplore.analysis --out DIR`` writes: ``runs.csv`` plus
+each run's records under ``episodes/``, ``trajectories/`` and ``maps/``, see
+:func:`export_records`) loads like the runs tree it came from, so a study run in pieces on
+machines that do not share ``runs/`` still gets one analysis. A run found in a runs tree wins
+over its copy in a results folder.
 """
 
 from __future__ import annotations
@@ -42,6 +48,23 @@ class NoRunsError(FileNotFoundError):
     """The path holds no run (no ``episodes.csv`` anywhere below it)."""
 
 
+#: Where a results folder keeps a run's records: the run directory's file -> (folder, suffix).
+RECORDS = {
+    "episodes.csv": ("episodes", ".csv"),
+    "eval_trajectories.csv": ("trajectories", ".csv.gz"),
+    "best_eval_map.png": ("maps", ".png"),
+}
+
+
+def record_name(run: str) -> str:
+    """The file name a results folder gives a run's records (``a=1,b=2`` -> ``a-1_b-2``)."""
+    return run.replace("/", "__").replace(",", "_").replace("=", "-")
+
+
+def is_results_folder(root: Path) -> bool:
+    return (root / "runs.csv").is_file() and (root / "episodes").is_dir()
+
+
 @dataclass
 class Runs:
     """Everything loaded from one or more ``runs/`` trees.
@@ -57,6 +80,8 @@ class Runs:
     runs: pd.DataFrame
     skipped: list[tuple[str, str]] = field(default_factory=list)
     roots: list[Path] = field(default_factory=list)
+    #: Runs read from a results folder: run -> that folder.
+    kept: dict[str, Path] = field(default_factory=dict)
 
     def run_dir(self, run: str) -> Path:
         """The directory of run ``run`` (as in the ``run`` column)."""
@@ -64,6 +89,19 @@ class Runs:
             if (root / run).is_dir():
                 return root / run
         raise KeyError(run)
+
+    def record(self, run: str, name: str) -> Path | None:
+        """Run ``run``'s file ``name`` (``eval_trajectories.csv``, ``best_eval_map.png``,
+        ``episodes.csv``) wherever it is kept, or None when it is not."""
+        if run in self.kept:
+            folder, suffix = RECORDS[name]
+            path = self.kept[run] / folder / f"{record_name(run)}{suffix}"
+        else:
+            try:
+                path = self.run_dir(run) / name
+            except KeyError:
+                return None
+        return path if path.is_file() else None
 
 
 def _select(data: dict, dotted: str):
@@ -122,59 +160,133 @@ def find_run_dirs(root: Path) -> list[Path]:
     return sorted({p.parent for p in root.rglob("episodes.csv")})
 
 
+def _episode_rows(path: Path, skipped: list, where: str) -> pd.DataFrame | None:
+    try:
+        eps = pd.read_csv(path)
+    except Exception as exc:
+        skipped.append((where, f"unreadable episodes.csv: {exc}"))
+        return None
+    missing = [c for c in BASE_COLUMNS if c not in eps.columns]
+    if missing:
+        skipped.append((where, f"episodes.csv lacks columns {missing}"))
+        return None
+    if "eval_set" not in eps.columns:  # runs written before the column existed
+        eps["eval_set"] = eps["phase"].map({"eval": "final", "train": ""})
+    eps["eval_set"] = eps["eval_set"].fillna("")
+    return eps
+
+
+def _load_tree(root: Path, episodes: list, runs: list, skipped: list) -> None:
+    for run_dir in find_run_dirs(root):
+        try:
+            cols = _run_columns(run_dir, root)
+        except Exception as exc:
+            skipped.append((str(run_dir), f"unreadable config: {exc}"))
+            continue
+        eps = _episode_rows(run_dir / "episodes.csv", skipped, str(run_dir))
+        if eps is None:
+            continue
+        status = {}
+        if (run_dir / "job_status.json").is_file():
+            try:
+                status = json.loads((run_dir / "job_status.json").read_text())
+            except ValueError:
+                status = {}
+        summary = {}
+        if (run_dir / "summary.json").is_file():
+            try:
+                summary = json.loads((run_dir / "summary.json").read_text())
+            except ValueError:
+                skipped.append((str(run_dir), "summary.json is not valid JSON"))
+        for key, value in cols.items():
+            eps[key] = value
+        episodes.append(eps)
+        runs.append(
+            {
+                **cols,
+                "status": status.get("status", "completed" if summary else "unfinished"),
+                **{k: v for k, v in summary.items() if not isinstance(v, (dict, list))},
+                "episodes": len(eps),
+            }
+        )
+
+
+def _load_results(root: Path, episodes: list, runs: list, skipped: list, kept: dict) -> None:
+    """The runs of results folder ``root`` not already loaded from a runs tree."""
+    try:
+        table = pd.read_csv(root / "runs.csv")
+    except Exception as exc:
+        skipped.append((str(root / "runs.csv"), f"unreadable runs.csv: {exc}"))
+        return
+    if "run" not in table.columns:
+        skipped.append((str(root / "runs.csv"), "runs.csv has no run column"))
+        return
+    loaded = {row["run"] for row in runs}
+    columns = ["run", "sweep", *CONFIG_KEYS, *CHOICES.values()]
+    for row in table.astype(object).where(table.notna(), None).to_dict("records"):
+        run = str(row["run"])
+        if run in loaded or run in kept:
+            continue
+        path = root / "episodes" / f"{record_name(run)}.csv"
+        if not path.is_file():
+            skipped.append((str(path), f"run {run} of runs.csv has no episodes file"))
+            continue
+        eps = _episode_rows(path, skipped, str(path))
+        if eps is None:
+            continue
+        for key in columns:
+            eps[key] = row.get(key)
+        episodes.append(eps)
+        runs.append({**row, "run": run, "episodes": len(eps)})
+        kept[run] = root
+
+
 def load_runs(*roots: str | Path) -> Runs:
-    """Load every run below ``roots`` (directories of single runs, sweeps, or trees of both)."""
+    """Load every run below ``roots`` (directories of single runs, sweeps, or trees of both,
+    and results folders; a run in a runs tree wins over its copy in a results folder)."""
     if not roots:
         raise NoRunsError("load_runs needs at least one runs directory")
-    episodes, runs, skipped, paths = [], [], [], []
-    for root in map(Path, roots):
+    episodes, runs, skipped, kept = [], [], [], {}
+    paths = [Path(r) for r in roots]
+    for root in paths:
         if not root.exists():
             raise NoRunsError(f"{root}: no such directory")
-        dirs = find_run_dirs(root)
-        paths.append(root)
-        for run_dir in dirs:
-            try:
-                cols = _run_columns(run_dir, root)
-            except Exception as exc:
-                skipped.append((str(run_dir), f"unreadable config: {exc}"))
-                continue
-            try:
-                eps = pd.read_csv(run_dir / "episodes.csv")
-            except Exception as exc:
-                skipped.append((str(run_dir), f"unreadable episodes.csv: {exc}"))
-                continue
-            missing = [c for c in BASE_COLUMNS if c not in eps.columns]
-            if missing:
-                skipped.append((str(run_dir), f"episodes.csv lacks columns {missing}"))
-                continue
-            status = {}
-            if (run_dir / "job_status.json").is_file():
-                try:
-                    status = json.loads((run_dir / "job_status.json").read_text())
-                except ValueError:
-                    status = {}
-            summary = {}
-            if (run_dir / "summary.json").is_file():
-                try:
-                    summary = json.loads((run_dir / "summary.json").read_text())
-                except ValueError:
-                    skipped.append((str(run_dir), "summary.json is not valid JSON"))
-            if "eval_set" not in eps.columns:  # runs written before the column existed
-                eps["eval_set"] = eps["phase"].map({"eval": "final", "train": ""})
-            eps["eval_set"] = eps["eval_set"].fillna("")
-            for key, value in cols.items():
-                eps[key] = value
-            episodes.append(eps)
-            runs.append(
-                {
-                    **cols,
-                    "status": status.get("status", "completed" if summary else "unfinished"),
-                    **{k: v for k, v in summary.items() if not isinstance(v, (dict, list))},
-                    "episodes": len(eps),
-                }
-            )
+    for root in paths:
+        if not is_results_folder(root):
+            _load_tree(root, episodes, runs, skipped)
+    for root in paths:
+        if is_results_folder(root):
+            _load_results(root, episodes, runs, skipped, kept)
     if not episodes:
         where = ", ".join(map(str, roots))
         reason = f" ({len(skipped)} broken runs skipped)" if skipped else ""
         raise NoRunsError(f"no runs (no readable episodes.csv) under {where}{reason}")
-    return Runs(pd.concat(episodes, ignore_index=True), pd.DataFrame(runs), skipped, paths)
+    return Runs(pd.concat(episodes, ignore_index=True), pd.DataFrame(runs), skipped, paths, kept)
+
+
+def export_records(runs: Runs, out: Path) -> None:
+    """Write each run's records into results folder ``out`` (beside the ``runs.csv`` the
+    notebook writes): its ``episodes.csv``, the poses of its final and transfer test episodes
+    (what the trajectory figures draw) gzipped, and its best test episode's map."""
+    import shutil
+
+    out = Path(out)
+    for run in runs.runs["run"]:
+        stem = record_name(run)
+        for name, (folder, suffix) in RECORDS.items():
+            src, dst = runs.record(run, name), out / folder / f"{stem}{suffix}"
+            if src is None or (dst.exists() and dst.resolve() == src.resolve()):
+                continue
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            if name != "eval_trajectories.csv" or run in runs.kept:
+                shutil.copyfile(src, dst)
+                continue
+            ep = runs.episodes
+            tests = ep[
+                (ep["run"] == run)
+                & (ep["phase"] == "eval")
+                & ep["eval_set"].isin(["final", "transfer"])
+            ]
+            poses = pd.read_csv(src)
+            poses = poses[poses["episode"].isin(tests["episode"])]
+            poses.to_csv(dst, index=False, compression={"method": "gzip", "mtime": 0})
