@@ -500,7 +500,9 @@ def test_main_command_learns_to_leave_the_maze_start_room(tmp_path):
     """The README's main command (DDPG + curiosity on maze, budget=short, seed 0) learns:
     the final noise-free evaluation leaves the start room in most episodes and maps well
     beyond what the room shows (~0.28 of maze, where a policy that turns on the spot stays),
-    and training completeness rises from the first to the last quarter of the run."""
+    well beyond what the noise-free test after the first 5k frames maps: the policy learnt
+    it during training. (Noisy training episodes are no measure: with four envs the random
+    warm-up episodes already map up to ~0.65 of maze.)"""
     out = tmp_path / "run"
     proc = run_app("logger=none", "eval.gif=none", f"hydra.run.dir={out}", timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -517,10 +519,10 @@ def test_main_command_learns_to_leave_the_maze_start_room(tmp_path):
     share = sum(r["episode"] in left for r in final) / len(final)
     completeness = sum(float(r["map_completeness"]) for r in final) / len(final)
     assert share >= 0.5 and completeness > 0.5, (share, completeness)
-    train = [float(r["map_completeness"]) for r in rows if r["phase"] == "train"]
-    quarter = max(len(train) // 4, 1)
-    first, last = sum(train[:quarter]) / quarter, sum(train[-quarter:]) / quarter
-    assert last > first + 0.05, (first, last)
+    periodic = [r for r in rows if r["eval_set"] == "periodic"]
+    start = min(int(r["env_steps"]) for r in periodic)
+    early = [float(r["map_completeness"]) for r in periodic if int(r["env_steps"]) == start]
+    assert completeness > sum(early) / len(early) + 0.1, (early, completeness)
 
 
 @pytest.mark.parametrize("algo", ["drqn", "dqn"])
