@@ -145,7 +145,8 @@ for (method, plan), _ in transfer.groupby(["method", "floorplan"]):
 # ## The final SLAM map of the best run
 
 # %%
-mapped = finals[[runs.record(r, "best_eval_map.png") is not None for r in finals["run"]]]
+with_map = {r for r in finals["run"].unique() if runs.record(r, "best_eval_map.png")}
+mapped = finals[finals["run"].isin(with_map)]
 if len(mapped):
     best = mapped.sort_values("map_completeness", ascending=False).iloc[0]
     draw("final_map_best_run", figures.final_map(runs, best["run"]))

@@ -311,6 +311,10 @@ def test_a_results_folder_loads_like_its_runs_and_a_new_run_wins_over_its_copy(t
     assert "sweep/s0" not in set(broken.runs["run"])
     assert any("sweep/s0" in why for _, why in broken.skipped)
 
+    pd.DataFrame({"method": ["a"]}).to_csv(out / "runs.csv", index=False)  # no run column
+    with pytest.raises(NoRunsError, match="broken runs skipped"):
+        load_runs(out)
+
 
 def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
     """``analysis/reproduce.sh`` stops before any sweep when ``OUT`` holds another budget's
