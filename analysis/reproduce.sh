@@ -31,7 +31,22 @@ started_at=$(git rev-parse HEAD)
 "${cmd[@]}" || echo "some jobs failed: see ${sweep}/sweep_index.csv"
 end=$(date +%s)
 mkdir -p "${sweep}" "${out}"
-printf '%s\t%s\t%s\n' "${started_at}" "$((end - start))" "${cmd[*]}" >> "${out}/invocations.tsv"
+# the host too: the same seed gives the same run on one kind of CPU, not across kinds
+host=$(python - <<'PY'
+import os
+import platform
+
+import torch
+
+cpu = platform.processor()
+if os.path.isfile("/proc/cpuinfo"):
+    with open("/proc/cpuinfo") as f:
+        names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
+    cpu = names[0] if names else cpu
+print(f"{cpu or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}")
+PY
+)
+printf '%s\t%s\t%s\t%s\n' "${started_at}" "$((end - start))" "${cmd[*]}" "${host}" >> "${out}/invocations.tsv"
 earlier=()
 if [ -f "${out}/runs.csv" ]; then earlier=("${out}"); fi
 python -m mapexplore.analysis "${sweep}" "${earlier[@]}" --out "${out}"
@@ -56,10 +71,10 @@ rm -f "${out}/report.ipynb"  # the executed notebook is large; the tables and PN
   echo "machine: $(uname -m), $(nproc) cores; $(python -c 'import torch; print("torch", torch.__version__)')"
   echo "grid: $(($(wc -l < "${out}/sweep_index.csv") - 1)) jobs, ${jobs} at a time (jobs completed by an earlier invocation are skipped; each run's own training time is in runs.csv)"
   echo
-  echo "Invocations, in order (commit they started at, sweep wall time):"
+  echo "Invocations, in order (commit they started at, sweep wall time, host where recorded):"
   echo
-  while IFS=$'\t' read -r commit secs line; do
-    echo "- ${commit:0:7}, ${secs} s: \`${line}\`"
+  while IFS=$'\t' read -r commit secs line host; do
+    echo "- ${commit:0:7}, ${secs} s${host:+ on ${host}}: \`${line}\`"
   done < "${out}/invocations.tsv"
   echo
   echo "Then the analysis of the sweep folder with the earlier pieces' records:"

@@ -347,14 +347,18 @@ def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
 
 def test_reproduce_adds_a_piece_to_the_results_of_a_sweep_folder_since_lost(tmp_path):
     """A study run in two pieces whose first sweep folder is gone before the second (a new
-    machine): the results hold both pieces' runs, records and command lines."""
+    machine): the results hold both pieces' runs, records, command lines and hosts."""
     import os
     import subprocess
     from pathlib import Path
 
+    import torch
+
     script = Path(__file__).resolve().parents[1] / "analysis" / "reproduce.sh"
     out, sweep = tmp_path / "results", tmp_path / "sweep"
     env = {**os.environ, "OUT": str(out), "SWEEP": str(sweep), "WANDB_MODE": "disabled"}
+    out.mkdir()  # an invocation recorded before hosts were: commit, seconds, command
+    (out / "invocations.tsv").write_text(f"{'a' * 40}\t12\tpython -m mapexplore earlier\n")
     for seed in (0, 1):
         args = ["smoke", "smoke", "method=frontier", "env.start=first", f"seed={seed}"]
         done = subprocess.run(
@@ -373,8 +377,11 @@ def test_reproduce_adds_a_piece_to_the_results_of_a_sweep_folder_since_lost(tmp_
     for folder in ("episodes", "trajectories", "maps"):
         assert len(list((out / folder).iterdir())) == 2, folder
     commands = (out / "COMMANDS.md").read_text()
-    assert "seed=0" in commands and "seed=1" in commands
-    assert len((out / "invocations.tsv").read_text().splitlines()) == 2
+    listed = [line for line in commands.splitlines() if line.startswith("- ")]
+    assert len(listed) == 3 and len((out / "invocations.tsv").read_text().splitlines()) == 3
+    assert listed[0] == "- aaaaaaa, 12 s: `python -m mapexplore earlier`"
+    for line, seed in zip(listed[1:], (0, 1), strict=True):  # each piece names its host
+        assert f"seed={seed}" in line and f" cores, torch {torch.__version__}: `" in line
     finals = pd.read_csv(out / "test_performance.csv")
     assert finals.loc[finals["method"] == "frontier", "runs"].item() == 2
 
