@@ -548,3 +548,35 @@ def test_epsilon_anneals_within_the_budget(algo):
     with open_dict(cfg):
         del cfg.budget["exploration_frames"]
     assert cfg.algo.eps_annealing_steps == 100_000
+
+
+def test_drqn_policy_carries_its_lstm_state_through_a_test_episode():
+    """A test rollout feeds each step the LSTM state the previous step wrote, from zeros."""
+    import torch
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+    from torchrl.envs import InitTracker
+
+    from mapexplore.agents import AGENTS
+    from mapexplore.config import register_resolvers
+    from mapexplore.envs.factory import build_dataclass, make_env
+
+    register_resolvers()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["algo=drqn", "budget=smoke"])
+    values = OmegaConf.to_container(cfg.algo, resolve=True)
+    values.pop("name")
+    agent_cls, params_cls = AGENTS["drqn"]
+    params = build_dataclass(params_cls, values, "algo")
+    env = agent_cls.prepare_env(make_env(cfg, seed=0, emit_map=True), params)
+    env.append_transform(InitTracker())
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    agent = agent_cls(obs_dim, env.action_spec, params, torch.device("cpu"))
+    agent.eval_policy.eval()
+    with torch.no_grad():
+        traj = env.rollout(6, agent.eval_policy)
+    h, h_next = traj.get("recurrent_state_h"), traj.get(("next", "recurrent_state_h"))
+    assert traj.get("is_init").flatten().tolist() == [True] + [False] * 5
+    assert h[0].abs().max() == 0  # the episode starts from a zero state
+    assert (h_next.flatten(1).norm(dim=1) > 0).all()  # every step writes a new one
+    torch.testing.assert_close(h[1:], h_next[:-1], rtol=0, atol=0)  # and the next reads it
