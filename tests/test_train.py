@@ -555,11 +555,11 @@ def test_drqn_policy_carries_its_lstm_state_through_a_test_episode():
     import torch
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
-    from torchrl.envs import InitTracker
 
     from mapexplore.agents import AGENTS
     from mapexplore.config import register_resolvers
     from mapexplore.envs.factory import build_dataclass, make_env
+    from mapexplore.evaluation import AgentPolicy
 
     register_resolvers()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
@@ -568,13 +568,14 @@ def test_drqn_policy_carries_its_lstm_state_through_a_test_episode():
     values.pop("name")
     agent_cls, params_cls = AGENTS["drqn"]
     params = build_dataclass(params_cls, values, "algo")
-    env = agent_cls.prepare_env(make_env(cfg, seed=0, emit_map=True), params)
-    env.append_transform(InitTracker())
-    obs_dim = env.observation_spec["observation"].shape[-1]
-    agent = agent_cls(obs_dim, env.action_spec, params, torch.device("cpu"))
+    probe = agent_cls.prepare_env(make_env(cfg, seed=0), params)
+    obs_dim = probe.observation_spec["observation"].shape[-1]
+    agent = agent_cls(obs_dim, probe.action_spec, params, torch.device("cpu"))
     agent.eval_policy.eval()
+    # the env and policy every test episode uses (final, periodic and transfer tests)
+    env, policy = AgentPolicy(agent_cls, params, agent, obs_dim, "test").make(cfg, seed=0)
     with torch.no_grad():
-        traj = env.rollout(6, agent.eval_policy)
+        traj = env.rollout(6, policy)
     h, h_next = traj.get("recurrent_state_h"), traj.get(("next", "recurrent_state_h"))
     assert traj.get("is_init").flatten().tolist() == [True] + [False] * 5
     assert h[0].abs().max() == 0  # the episode starts from a zero state
