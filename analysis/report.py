@@ -97,6 +97,15 @@ publish("random_starts", tables.random_starts(ep))
 publish("ddpg_vs_drqn", tables.ddpg_vs_drqn(ep))
 
 # %% [markdown]
+# ## Do the test episodes drive?
+# From the kept poses of the final and transfer tests: steps in which the robot moved, the
+# last step it moved at, and the share of episodes in which it stands still from the first
+# tenth of the episode on (a policy stuck on a standing or blocked action).
+
+# %%
+publish("motion", tables.motion(runs.trajectories(), ep))
+
+# %% [markdown]
 # ## The curiosity reward's k and α (§4.2.4, `k_tuning`)
 # Final test per novelty distance k and bonus α, seeds summarised as above; empty unless
 # the runs vary them.

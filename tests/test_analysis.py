@@ -198,6 +198,44 @@ def test_curiosity_grid_groups_the_final_test_by_k_and_alpha(tmp_path):
     assert tables.curiosity_grid(runs.episodes[runs.episodes["curiosity_k"] == 0.4]).empty
 
 
+def test_motion_table_finds_the_test_episodes_that_stand_still(tree):
+    # run s0's two final tests of 20 steps: episode 0 drives every step; episode 1 turns in
+    # its first step and then stands still, its heading flipping between -pi and +pi (the
+    # same heading: no motion)
+    def poses(episode):
+        lines = []
+        for t in range(21):
+            if episode == 0:
+                x, yaw = 1.0 + 0.01 * t, 0.0
+            else:
+                x, yaw = 1.0, 3.1 if t == 0 else (-1) ** t * np.pi
+            lines.append(f"maze,entrance,{episode},{t},{x:.4f},1.2000,{yaw:.4f},0.5")
+        return lines
+
+    header = "floorplan,start,episode,t,x,y,yaw,map_completeness"
+    text = "\n".join([header, *poses(0), *poses(1)]) + "\n"
+    (tree / "sweep" / "s0" / "eval_trajectories.csv").write_text(text)
+    runs = load_runs(tree)
+    traj = runs.trajectories()
+    assert len(traj) == 42 and set(traj["run"]) == {"sweep/s0"}
+    table = tables.motion(traj, runs.episodes)
+    assert len(table) == 1
+    row = table.iloc[0]
+    assert (row["eval_set"], row["floorplan"], row["runs"], row["episodes"]) == (
+        "final",
+        "maze",
+        1,
+        2,
+    )
+    assert row["steps_mean"] == 20
+    # episode 1 moves in step 1 only (3.1 -> -pi), so it stands still from a tenth on
+    assert row["moving_steps_mean"] == pytest.approx((20 + 1) / 2)
+    assert row["last_move_step_mean"] == pytest.approx((20 + 1) / 2)
+    assert row["last_move_step_max"] == 20
+    assert row["stopped_share"] == pytest.approx(0.5)
+    assert tables.motion(pd.DataFrame(), runs.episodes).empty
+
+
 def test_broken_runs_are_skipped_and_listed(tree, tmp_path):
     bad = tree / "sweep" / "broken"
     bad.mkdir()
@@ -236,6 +274,7 @@ def test_notebook_on_the_smoke_sweep(smoke_sweep, tmp_path):
         "generalization",
         "random_starts",
         "ddpg_vs_drqn",
+        "motion",
         "convergence",
     }
     # the smoke sweep uses one curiosity (k, alpha): its grid table is written, empty

@@ -69,23 +69,6 @@ def learning_curves(runs: Runs, window: int = 10, trained_on: str | None = None)
     return fig
 
 
-def _trajectories(runs: Runs) -> pd.DataFrame:
-    frames = []
-    for run in runs.runs["run"]:
-        path = runs.record(run, "eval_trajectories.csv")
-        if path is None:
-            continue
-        try:
-            t = pd.read_csv(path)
-        except Exception:
-            continue
-        if "floorplan" not in t.columns:
-            continue
-        t["run"] = run
-        frames.append(t)
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-
-
 def _best_posed(runs: Runs, traj: pd.DataFrame, plan, eval_set: str, title: str):
     """The best episodes of the runs whose poses were kept, and ``title`` saying how many
     runs with such episodes were left out for want of poses (runs reloaded from a results
@@ -99,7 +82,7 @@ def _best_posed(runs: Runs, traj: pd.DataFrame, plan, eval_set: str, title: str)
 def completeness_over_episode(runs: Runs, plan: str | None = None):
     """Fig. 5.5a: map completeness over the steps of the best final test episode of each
     method (needs the ``map_completeness`` column of ``eval_trajectories.csv``)."""
-    traj = _trajectories(runs)
+    traj = runs.trajectories()
     if traj.empty or "map_completeness" not in traj.columns:
         return None
     where = plan or "each plan"
@@ -183,7 +166,7 @@ def _draw_plan(ax, plan_name: str) -> None:
 def best_trajectories(runs: Runs, plan: str, eval_set: str = "final"):
     """Fig. 5.3 / 5.7: the best episode of every method (frontier included) drawn on
     ``plan`` with its length."""
-    traj = _trajectories(runs)
+    traj = runs.trajectories()
     if traj.empty:
         return None
     best, title = _best_posed(runs, traj, plan, eval_set, f"best {eval_set} episodes on {plan}")
@@ -208,7 +191,7 @@ def best_trajectories(runs: Runs, plan: str, eval_set: str = "final"):
 def per_start_trajectories(runs: Runs, method: str, plan: str):
     """Fig. 5.9 / 5.12: one transfer episode per start of ``plan`` for ``method`` (the best
     of the repeats from each start)."""
-    traj = _trajectories(runs)
+    traj = runs.trajectories()
     ev = runs.episodes
     ev = ev[
         (ev["phase"] == "eval")

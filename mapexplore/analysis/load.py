@@ -103,6 +103,24 @@ class Runs:
                 return None
         return path if path.is_file() else None
 
+    def trajectories(self) -> pd.DataFrame:
+        """Every kept test pose (``eval_trajectories.csv`` of each run, with ``run``), one
+        row per step; empty when no run kept its poses."""
+        frames = []
+        for run in self.runs["run"]:
+            path = self.record(run, "eval_trajectories.csv")
+            if path is None:
+                continue
+            try:
+                t = pd.read_csv(path)
+            except Exception:
+                continue
+            if "floorplan" not in t.columns:
+                continue
+            t["run"] = run
+            frames.append(t)
+        return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
 
 def _select(data: dict, dotted: str):
     node = data

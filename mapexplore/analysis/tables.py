@@ -188,6 +188,74 @@ def ddpg_vs_drqn(episodes: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
+#: A pose change below this (m, or rad of heading) is no motion: the kept poses are
+#: rounded to 1e-4, so anything visible in them counts.
+STILL_TOL = 0.5e-4
+
+
+def motion(trajectories: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
+    """Whether test episodes drive at all, from the kept poses (``Runs.trajectories``).
+
+    Per episode: ``steps``, ``moving_steps`` (steps whose true pose changed by more than
+    :data:`STILL_TOL` in x, y or heading) and ``last_move_step`` (the step after which the
+    pose never changes again; 0 for a robot that never moves). Per method, training plan,
+    eval set and plan: their means, the largest ``last_move_step`` and ``stopped_share``,
+    the fraction of episodes whose robot stands still from the first tenth of the episode
+    to its end. Empty without kept poses.
+    """
+    cols = [*GROUP, "eval_set", "floorplan"]
+    if trajectories.empty:
+        return pd.DataFrame(columns=cols)
+    per_episode = []
+    for (run, episode), t in trajectories.groupby(["run", "episode"], sort=False):
+        t = t.sort_values("t")
+        pose = t[["x", "y", "yaw"]].to_numpy(dtype=float)
+        step = np.abs(np.diff(pose, axis=0))
+        step[:, 2] = np.abs((np.diff(pose[:, 2]) + np.pi) % (2 * np.pi) - np.pi)
+        moving = (step > STILL_TOL).any(axis=1)
+        last = int(np.nonzero(moving)[0][-1]) + 1 if moving.any() else 0
+        steps = len(moving)
+        per_episode.append(
+            {
+                "run": run,
+                "episode": int(episode),
+                "steps": steps,
+                "moving_steps": int(moving.sum()),
+                "last_move_step": last,
+                "stopped": bool(steps > 0 and last <= steps / 10),
+            }
+        )
+    evals = episodes[episodes["phase"] == "eval"][["run", "episode", *cols]]
+    rows = pd.DataFrame(per_episode).merge(evals, on=["run", "episode"])
+    out = []
+    for key, g in rows.groupby(cols, sort=True, dropna=False):
+        out.append(
+            {
+                **dict(zip(cols, key, strict=True)),
+                "runs": g["run"].nunique(),
+                "episodes": len(g),
+                "steps_mean": g["steps"].mean(),
+                "moving_steps_mean": g["moving_steps"].mean(),
+                "last_move_step_mean": g["last_move_step"].mean(),
+                "last_move_step_max": int(g["last_move_step"].max()),
+                "stopped_share": g["stopped"].mean(),
+            }
+        )
+    return pd.DataFrame(
+        out,
+        columns=[
+            *cols,
+            "runs",
+            "episodes",
+            "steps_mean",
+            "moving_steps_mean",
+            "last_move_step_mean",
+            "last_move_step_max",
+            "stopped_share",
+        ],
+    )
+
+
 def curiosity_grid(episodes: pd.DataFrame) -> pd.DataFrame:
     """§4.2.4 / §6.2.2 (``k_tuning``): the final test per curiosity novelty distance ``k``
     and bonus ``alpha``, with the seed spread, for the runs trained with the curiosity
