@@ -233,6 +233,9 @@ def test_motion_table_finds_the_test_episodes_that_stand_still(tree):
     assert row["last_move_step_mean"] == pytest.approx((20 + 1) / 2)
     assert row["last_move_step_max"] == 20
     assert row["stopped_share"] == pytest.approx(0.5)
+    assert row["stopped_runs"] == 0  # one of the run's two episodes drives
+    one = tables.motion(traj[traj["episode"] == 1], runs.episodes).iloc[0]
+    assert (one["episodes"], one["stopped_share"], one["stopped_runs"]) == (1, 1.0, 1)
     assert tables.motion(pd.DataFrame(), runs.episodes).empty
 
 

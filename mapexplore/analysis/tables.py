@@ -199,9 +199,10 @@ def motion(trajectories: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
     Per episode: ``steps``, ``moving_steps`` (steps whose true pose changed by more than
     :data:`STILL_TOL` in x, y or heading) and ``last_move_step`` (the step after which the
     pose never changes again; 0 for a robot that never moves). Per method, training plan,
-    eval set and plan: their means, the largest ``last_move_step`` and ``stopped_share``,
-    the fraction of episodes whose robot stands still from the first tenth of the episode
-    to its end. Empty without kept poses.
+    eval set and plan: their means, the largest ``last_move_step``, ``stopped_share``, the
+    fraction of episodes whose robot stands still from the first tenth of the episode to
+    its end, and ``stopped_runs``, the runs in which every such episode does. Empty without
+    kept poses.
     """
     cols = [*GROUP, "eval_set", "floorplan"]
     if trajectories.empty:
@@ -239,21 +240,10 @@ def motion(trajectories: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
                 "last_move_step_mean": g["last_move_step"].mean(),
                 "last_move_step_max": int(g["last_move_step"].max()),
                 "stopped_share": g["stopped"].mean(),
+                "stopped_runs": int(g.groupby("run")["stopped"].all().sum()),
             }
         )
-    return pd.DataFrame(
-        out,
-        columns=[
-            *cols,
-            "runs",
-            "episodes",
-            "steps_mean",
-            "moving_steps_mean",
-            "last_move_step_mean",
-            "last_move_step_max",
-            "stopped_share",
-        ],
-    )
+    return pd.DataFrame(out) if out else pd.DataFrame(columns=cols)
 
 
 def curiosity_grid(episodes: pd.DataFrame) -> pd.DataFrame:
