@@ -211,8 +211,9 @@ def motion(trajectories: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
     for (run, episode), t in trajectories.groupby(["run", "episode"], sort=False):
         t = t.sort_values("t")
         pose = t[["x", "y", "yaw"]].to_numpy(dtype=float)
-        step = np.abs(np.diff(pose, axis=0))
-        step[:, 2] = np.abs((np.diff(pose[:, 2]) + np.pi) % (2 * np.pi) - np.pi)
+        step = np.diff(pose, axis=0)
+        step[:, 2] = (step[:, 2] + np.pi) % (2 * np.pi) - np.pi  # +pi and -pi: one heading
+        step = np.abs(step)
         moving = (step > STILL_TOL).any(axis=1)
         last = int(np.nonzero(moving)[0][-1]) + 1 if moving.any() else 0
         steps = len(moving)
