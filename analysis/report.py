@@ -100,10 +100,14 @@ publish("ddpg_vs_drqn", tables.ddpg_vs_drqn(ep))
 # ## Do the test episodes drive?
 # From the kept poses of the final and transfer tests: steps in which the robot moved, the
 # last step it moved at, and the share of episodes in which it stands still from the first
-# tenth of the episode on (a policy stuck on a standing or blocked action).
+# tenth of the episode on (a policy stuck on a standing or blocked action); the distance
+# driven and the heading turned through tell turning on the spot from standing still.
+# `motion_runs` gives the same per run.
 
 # %%
-publish("motion", tables.motion(runs.trajectories(), ep))
+trajectories = runs.trajectories()
+publish("motion", tables.motion(trajectories, ep))
+publish("motion_runs", tables.motion(trajectories, ep, per_run=True))
 
 # %% [markdown]
 # ## The curiosity reward's k and α (§4.2.4, `k_tuning`)

@@ -234,6 +234,15 @@ def test_motion_table_finds_the_test_episodes_that_stand_still(tree):
     assert row["last_move_step_max"] == 20
     assert row["stopped_share"] == pytest.approx(0.5)
     assert row["stopped_runs"] == 0  # one of the run's two episodes drives
+    # episode 0 drives 0.2 m straight; episode 1 turns 0.0416 rad (3.1 -> -pi) and no more
+    assert row["path_m_mean"] == pytest.approx(0.2 / 2, abs=1e-6)
+    assert row["turn_rad_mean"] == pytest.approx((np.pi - 3.1) / 2, abs=1e-3)
+    per_run = tables.motion(traj, runs.episodes, per_run=True)
+    assert len(per_run) == 1 and per_run.iloc[0]["run"] == "sweep/s0"
+    seed = runs.episodes.loc[runs.episodes["run"] == "sweep/s0", "seed"].iloc[0]
+    assert per_run.iloc[0]["seed"] == seed
+    shared = [c for c in table.columns if c in per_run.columns]
+    assert per_run[shared].iloc[0].equals(row[shared])
     one = tables.motion(traj[traj["episode"] == 1], runs.episodes).iloc[0]
     assert (one["episodes"], one["stopped_share"], one["stopped_runs"]) == (1, 1.0, 1)
     assert tables.motion(pd.DataFrame(), runs.episodes).empty
@@ -278,6 +287,7 @@ def test_notebook_on_the_smoke_sweep(smoke_sweep, tmp_path):
         "random_starts",
         "ddpg_vs_drqn",
         "motion",
+        "motion_runs",
         "convergence",
     }
     # the smoke sweep uses one curiosity (k, alpha): its grid table is written, empty

@@ -193,18 +193,22 @@ def ddpg_vs_drqn(episodes: pd.DataFrame) -> pd.DataFrame:
 STILL_TOL = 0.5e-4
 
 
-def motion(trajectories: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
+def motion(
+    trajectories: pd.DataFrame, episodes: pd.DataFrame, per_run: bool = False
+) -> pd.DataFrame:
     """Whether test episodes drive at all, from the kept poses (``Runs.trajectories``).
 
     Per episode: ``steps``, ``moving_steps`` (steps whose true pose changed by more than
     :data:`STILL_TOL` in x, y or heading) and ``last_move_step`` (the step after which the
-    pose never changes again; 0 for a robot that never moves). Per method, training plan,
-    eval set and plan: their means, the largest ``last_move_step``, ``stopped_share``, the
-    fraction of episodes whose robot stands still from the first tenth of the episode to
-    its end, and ``stopped_runs``, the runs in which every such episode does. Empty without
-    kept poses.
+    pose never changes again; 0 for a robot that never moves), ``path_m`` (distance driven)
+    and ``turn_rad`` (heading turned through, in absolute value), which tell a robot that
+    turns on the spot from one that stands still. Per method, training plan, eval set and
+    plan: their means, the largest ``last_move_step``, ``stopped_share``, the fraction of
+    episodes whose robot stands still from the first tenth of the episode to its end, and
+    ``stopped_runs``, the runs in which every such episode does. ``per_run`` gives one row
+    per run (with its ``seed``) instead. Empty without kept poses.
     """
-    cols = [*GROUP, "eval_set", "floorplan"]
+    cols = [*GROUP, *(["seed", "run"] if per_run else []), "eval_set", "floorplan"]
     if trajectories.empty:
         return pd.DataFrame(columns=cols)
     per_episode = []
@@ -214,6 +218,7 @@ def motion(trajectories: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
         step = np.diff(pose, axis=0)
         step[:, 2] = (step[:, 2] + np.pi) % (2 * np.pi) - np.pi  # +pi and -pi: one heading
         step = np.abs(step)
+        path = float(np.hypot(step[:, 0], step[:, 1]).sum())
         moving = (step > STILL_TOL).any(axis=1)
         last = int(np.nonzero(moving)[0][-1]) + 1 if moving.any() else 0
         steps = len(moving)
@@ -224,10 +229,13 @@ def motion(trajectories: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
                 "steps": steps,
                 "moving_steps": int(moving.sum()),
                 "last_move_step": last,
+                "path_m": path,
+                "turn_rad": float(step[:, 2].sum()),
                 "stopped": bool(steps > 0 and last <= steps / 10),
             }
         )
-    evals = episodes[episodes["phase"] == "eval"][["run", "episode", *cols]]
+    keys = [c for c in cols if c != "run"]
+    evals = episodes[episodes["phase"] == "eval"][["run", "episode", *keys]]
     rows = pd.DataFrame(per_episode).merge(evals, on=["run", "episode"])
     out = []
     for key, g in rows.groupby(cols, sort=True, dropna=False):
@@ -240,6 +248,8 @@ def motion(trajectories: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
                 "moving_steps_mean": g["moving_steps"].mean(),
                 "last_move_step_mean": g["last_move_step"].mean(),
                 "last_move_step_max": int(g["last_move_step"].max()),
+                "path_m_mean": g["path_m"].mean(),
+                "turn_rad_mean": g["turn_rad"].mean(),
                 "stopped_share": g["stopped"].mean(),
                 "stopped_runs": int(g.groupby("run")["stopped"].all().sum()),
             }
