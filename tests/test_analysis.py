@@ -272,6 +272,12 @@ def test_markdown_has_every_row(tree):
     table = tables.final_performance(load_runs(tree).episodes)
     md = tables.to_markdown(table)
     assert md.count("\n") == len(table) + 2 and "ddpg_curiosity" in md
+    # a table of numbers only keeps its integer columns integers, its floats rounded, NaN blank
+    numbers = pd.DataFrame({"seed": [0, 2], "k": [1.2, float("nan")], "frames": [176200, 5]})
+    assert tables.to_markdown(numbers).splitlines()[2:] == [
+        "| 0 | 1.200 | 176200 |",
+        "| 2 |  | 5 |",
+    ]
 
 
 def test_notebook_on_the_smoke_sweep(smoke_sweep, tmp_path):

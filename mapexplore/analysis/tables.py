@@ -325,10 +325,9 @@ def to_markdown(table: pd.DataFrame, digits: int = 3) -> str:
         return "(no rows)\n"
     cols = list(table.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, row in table.iterrows():
+    for row in table.itertuples(index=False, name=None):  # keeps each column's own type
         cells = []
-        for c in cols:
-            v = row[c]
+        for v in row:
             if isinstance(v, float):
                 cells.append("" if np.isnan(v) else f"{v:.{digits}f}")
             else:
