@@ -11,7 +11,14 @@ from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from mapexplore.envs.factory import ConfigError, find_transform, make_env
-from mapexplore.rewards import AreaGain, Curiosity, InformationGain, Reward, TimePenalty
+from mapexplore.rewards import (
+    AreaGain,
+    Curiosity,
+    Idle,
+    InformationGain,
+    Reward,
+    TimePenalty,
+)
 
 REWARDS = ["baseline", "oracle", "infogain", "curiosity"]
 
@@ -63,6 +70,16 @@ def test_dense_terms_by_hand():
     assert TimePenalty(value=-0.01)(prev, nxt, 1)[0] == pytest.approx(-0.01)
 
 
+def test_idle_by_hand():
+    idle = Idle(value=-2.0, min_distance=0.01)
+    prev = TensorDict({"slam_pose": torch.tensor([[1.0, 1.0, 0.0], [1.0, 1.0, 0.0]])}, [2])
+    nxt = TensorDict({"slam_pose": torch.tensor([[1.006, 1.006, 3.0], [1.0, 1.03, 0.0]])}, [2])
+    # 0.0085 m (a turn does not count) is idle; 0.03 m is not
+    assert idle(prev, nxt, 2).tolist() == pytest.approx([-2.0, 0.0])
+    with pytest.raises(ValueError, match="min_distance"):
+        Idle(min_distance=0.0)
+
+
 def _drive(env, steps, action=(0.2, 0.6)):
     td = env.reset()
     first = td.clone()
@@ -107,6 +124,18 @@ def test_term_added_by_name_from_the_command_line():
     _, rows = _drive(env, 5, action=(0.0, 1.0))
     assert torch.allclose(rows["reward_terms", "time_penalty"], torch.full((5, 1), -0.01))
     assert {"curiosity", "map_completed", "crashed"} <= set(rows["reward_terms"].keys())
+
+
+def test_idle_charges_standing_and_turning_on_the_spot_not_driving():
+    env = make_env(cfg("reward=baseline", "+reward.terms.idle.weight=0.1"))
+    paid = {}
+    for name, action in {"stand": (0.0, 0.0), "turn": (0.0, 2.84), "drive": (0.22, 0.0)}.items():
+        _, rows = _drive(env, 6, action=action)
+        assert not rows["crash"].any()
+        paid[name] = rows["reward_terms", "idle"][:, 0].tolist()
+    assert paid["stand"] == pytest.approx([-0.1] * 6)
+    assert paid["turn"] == pytest.approx([-0.1] * 6)
+    assert paid["drive"] == pytest.approx([0.0] * 6)
 
 
 def test_terminal_bonus_fires_once_and_ends_episode():

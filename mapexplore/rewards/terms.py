@@ -134,6 +134,30 @@ class TimePenalty(RewardTerm):
         return np.full(n, self.value)
 
 
+class Idle(RewardTerm):
+    """A cost for a step that does not move the robot: ``value`` when the SLAM position
+    moves less than ``min_distance`` metres in the step, else 0 (not a thesis term).
+
+    Under the thesis's rewards standing still costs nothing once the start room is seen, and
+    a constant :class:`TimePenalty` lowers standing and driving alike; this term charges only
+    the steps that stand or turn on the spot. Full speed (0.22 m/s for 0.2 s) moves 0.044 m.
+
+    Args:
+        value: Paid on an idle step; with the default -1 the weight is the penalty.
+        min_distance: A step that moves less than this (metres) is idle.
+    """
+
+    def __init__(self, value: float = -1.0, min_distance: float = 0.01, weight: float = 1.0):
+        self.weight = float(weight)
+        if not min_distance > 0:
+            raise ValueError(f"reward.terms.idle.min_distance must be > 0, got {min_distance}")
+        self.value, self.min_distance = float(value), float(min_distance)
+
+    def __call__(self, prev, nxt, n):
+        moved = np.hypot(*(_get(nxt, SLAM_POSE, n) - _get(prev, SLAM_POSE, n))[:, :2].T)
+        return np.where(moved < self.min_distance, self.value, 0.0)
+
+
 class Curiosity(RewardTerm):
     """Episodic curiosity (thesis Algorithm 1, eq. 4.6) on the SLAM pose estimate.
 
@@ -208,4 +232,5 @@ TERMS: dict[str, type[RewardTerm]] = {
     "information_gain": InformationGain,
     "curiosity": Curiosity,
     "time_penalty": TimePenalty,
+    "idle": Idle,
 }
