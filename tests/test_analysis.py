@@ -156,6 +156,12 @@ def test_convergence_step_definition(tree):
     assert row["runs"] == 2 and row["converged_runs"] == 1
     assert row["convergence_step_mean"] == 400
     assert row["thesis_convergence_step"] == 176_151
+    # the thesis's stopping rule: the first time the smoothed success is 1, whatever follows
+    assert tables.first_convergence_step(s0, window=2) == 400
+    assert tables.first_convergence_step(s1, window=2) == 200  # 1 1 at episodes 0, 1
+    assert np.isnan(tables.first_convergence_step(s1[s1["episode"] >= 2], window=2))  # 0 1 0 1
+    assert row["converged_once_runs"] == 2
+    assert row["first_convergence_step_mean"] == 300 and row["first_convergence_step_min"] == 200
 
 
 def test_generalization_table(tree):

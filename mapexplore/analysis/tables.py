@@ -14,7 +14,9 @@ Conventions (each table's docstring says which rows it reads):
 * **Convergence step** (Fig. 5.1c / 5.4d): the training success, smoothed by a trailing
   moving average over ``window`` episodes, is 1.0 from some episode on until the end of
   training; the convergence step is the ``env_steps`` of the first such episode. ``NaN``
-  when training never reaches it (the thesis's "did not converge").
+  when training never reaches it (the thesis's "did not converge"). The thesis stopped
+  training once it converged; ``first_convergence_step`` is where that rule would have stopped
+  ours, the first episode at which the smoothed success is 1.0, whatever follows.
 """
 
 from __future__ import annotations
@@ -290,6 +292,15 @@ def convergence_step(train_rows: pd.DataFrame, window: int = 10) -> float:
     return float(rows["env_steps"].to_numpy()[first])
 
 
+def first_convergence_step(train_rows: pd.DataFrame, window: int = 10) -> float:
+    """The first ``env_steps`` at which the trailing ``window``-episode mean success is 1.0
+    (where the thesis's runs stopped training); ``nan`` if it never is."""
+    rows = train_rows.sort_values("episode")
+    smooth = rows["success"].astype(float).rolling(window).mean().to_numpy()
+    hit = np.nonzero(smooth >= 1.0 - 1e-9)[0]
+    return float(rows["env_steps"].to_numpy()[hit[0]]) if len(hit) else float("nan")
+
+
 def convergence(episodes: pd.DataFrame, window: int = 10) -> pd.DataFrame:
     """Fig. 5.1c / 5.4d: convergence step per run, then per group across seeds, with the
     thesis's steps beside ours."""
@@ -298,13 +309,20 @@ def convergence(episodes: pd.DataFrame, window: int = 10) -> pd.DataFrame:
         return pd.DataFrame(columns=[*GROUP, "convergence_step"])
     per_run = (
         train.groupby([*GROUP, "run"], dropna=False)
-        .apply(lambda g: convergence_step(g, window), include_groups=False)
-        .rename("convergence_step")
+        .apply(
+            lambda g: pd.Series(
+                {
+                    "convergence_step": convergence_step(g, window),
+                    "first_convergence_step": first_convergence_step(g, window),
+                }
+            ),
+            include_groups=False,
+        )
         .reset_index()
     )
     out = []
     for key, g in per_run.groupby(GROUP, sort=True, dropna=False):
-        steps = g["convergence_step"]
+        steps, first = g["convergence_step"], g["first_convergence_step"]
         out.append(
             {
                 **dict(zip(GROUP, key, strict=True)),
@@ -312,6 +330,9 @@ def convergence(episodes: pd.DataFrame, window: int = 10) -> pd.DataFrame:
                 "converged_runs": int(steps.notna().sum()),
                 "convergence_step_mean": steps.mean(),
                 "convergence_step_min": steps.min(),
+                "converged_once_runs": int(first.notna().sum()),
+                "first_convergence_step_mean": first.mean(),
+                "first_convergence_step_min": first.min(),
                 "thesis_convergence_step": thesis.convergence(key[0], key[1]),
                 "window": window,
             }
