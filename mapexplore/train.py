@@ -81,6 +81,23 @@ def check_checkpoint(state: dict, algo: str, obs_dim: int, path: Path) -> None:
         )
 
 
+def stop_after_successes(budget: DictConfig) -> int | None:
+    """``budget.stop_after_successes``: stop training once that many training episodes in a
+    row have reached C, as the thesis stopped its runs at convergence (10); ``None`` trains
+    the whole budget. Not in the budget files (a run's config without the key is the same
+    training as before), so it is added: ``+budget.stop_after_successes=10``."""
+    from mapexplore.envs.factory import ConfigError
+
+    value = budget.get("stop_after_successes")
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ConfigError(
+            f"budget.stop_after_successes must be a positive number of episodes, got {value!r}"
+        )
+    return value
+
+
 def train(cfg: DictConfig, out_dir: Path) -> dict:
     """Train the configured agent; return the summary written to ``summary.json``."""
     from torchrl.collectors import Collector
@@ -153,6 +170,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         "step_count",
     )
     frames = int(budget.frames)
+    stop_after = stop_after_successes(budget)
     size = min(params.buffer_size, frames)
     if hasattr(agent, "make_buffer"):  # sequence replay for recurrent agents
         buffer = agent.make_buffer(size, device)
@@ -165,7 +183,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     n_steps = int(getattr(params, "n_steps", 1))
     multistep = MultiStep(params.gamma, n_steps) if n_steps > 1 else None
     logger = make_logger(cfg, out_dir)
-    done_frames, losses, recent, saved_at = 0, {}, [], -1
+    done_frames, losses, recent, saved_at, converged = 0, {}, [], -1, False
     trained_s = 0.0  # training time before a resume (checkpoints carry it on)
     next_eval, best = int(budget.eval_every), -1.0
 
@@ -185,6 +203,8 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
                 episodes=dict(writer.count),
                 best=best,
                 next_eval=next_eval,
+                recent=recent,
+                converged=converged,
                 torch_rng=torch.get_rng_state(),
                 resume_seed=seed + done_frames,
                 train_time_s=trained_s + time.time() - t0,
@@ -203,6 +223,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         agent.load_state_dict(state["agent"])
         buffer.loads(out_dir / "replay")
         done_frames, best, next_eval = state["frames"], state["best"], state["next_eval"]
+        recent, converged = state.get("recent", []), bool(state.get("converged", False))
         trained_s = float(state.get("train_time_s", 0.0))
         _keep_records(writer, state["episodes"])
         torch.set_rng_state(state["torch_rng"])
@@ -211,7 +232,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
             "resumed %s at frame %d (%d train episodes)", ckpt, done_frames, writer.count["train"]
         )
     collector = None
-    if done_frames < frames:  # a run resumed after its training ended goes on to its tests
+    if done_frames < frames and not converged:  # a resumed run whose training ended: tests
         collector = Collector(
             env,
             agent.explore,
@@ -230,7 +251,10 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         buffer.extend(stored.reshape(-1).select(*KEEP, *agent_keys, strict=False))
         agent.noise_step(n)
         recent += writer.write_finished(data, "train", done_frames)
-        recent = recent[-20:]
+        recent = recent[-max(20, stop_after or 0) :]
+        converged = stop_after is not None and (
+            len(recent) >= stop_after and all(r["success"] for r in recent[-stop_after:])
+        )
         if done_frames >= int(budget.init_random_frames) and len(buffer) >= params.batch_size:
             for _ in range(int(budget.updates_per_batch)):
                 try:
@@ -284,6 +308,14 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
                 success=f"{np.mean([r['success'] for r in recent]):.0%}",
                 refresh=False,
             )
+        if converged:
+            log.info(
+                "the last %d training episodes all reached C: stopped at frame %d "
+                "(budget.stop_after_successes)",
+                stop_after,
+                done_frames,
+            )
+            break
     bar.close()
     if collector is not None:
         collector.shutdown()
@@ -317,6 +349,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         "algo": name,
         "floorplan": plan.name,
         "frames": done_frames,
+        "stopped_at_convergence": converged,
         "train_episodes": writer.count["train"],
         "train_time_s": round(train_time, 2),
         "eval_episodes": len(eval_rows),

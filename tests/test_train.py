@@ -360,6 +360,37 @@ def test_resume_after_training_ended_only_tests_again(tmp_path):
     assert again["train_time_s"] >= 0.5 * summary["train_time_s"]
 
 
+def test_training_stops_once_the_last_episodes_all_reach_c(tmp_path):
+    """``+budget.stop_after_successes=N`` ends training at the first batch after which the
+    last N training episodes all reached C (the thesis's stop at convergence); a resume of
+    the stopped run only tests again."""
+    # C = 0.3 of maze is reached within a few steps from the entrance: every episode succeeds
+    args = ("episode.completeness_threshold=0.3", "+budget.stop_after_successes=3", "resume=true")
+    out = _train(tmp_path, *args)
+    summary = json.loads((out / "summary.json").read_text())
+    train = [r for r in _rows(out) if r["phase"] == "train"]
+    assert summary["stopped_at_convergence"] is True
+    assert 3 <= len(train) and summary["frames"] < 400  # the smoke budget is 400 frames
+    assert all(r["success"] == "1" for r in train[-3:])
+    (out / "summary.json").unlink()  # killed in its final test
+    _train(tmp_path, *args)
+    again = json.loads((out / "summary.json").read_text())
+    assert again["frames"] == summary["frames"] and again["stopped_at_convergence"] is True
+    assert len([r for r in _rows(out) if r["phase"] == "train"]) == len(train)
+    # without the key the same run trains its whole budget
+    full = json.loads((_train(tmp_path / "full", args[0]) / "summary.json").read_text())
+    assert full["frames"] >= 400 and full["stopped_at_convergence"] is False
+    bad = run_app(
+        "mode=train",
+        "budget=smoke",
+        f"hydra.run.dir={tmp_path / 'bad'}",
+        "+budget.stop_after_successes=0",
+    )
+    assert bad.returncode != 0
+    assert "budget.stop_after_successes must be a positive number" in bad.stderr + bad.stdout
+    assert "Traceback" not in bad.stderr
+
+
 def test_checkpoint_of_another_layout_is_refused(tmp_path):
     import shutil
 

@@ -1,4 +1,5 @@
-# The thesis's step counts (up to ~400k actions per run, T = 1000).
+# The thesis's step counts (up to ~400k actions per run, T = 1000). The thesis stopped a run
+# at convergence (10 successful training episodes in a row): +budget.stop_after_successes=10.
 name: thesis
 frames: 400000
 init_random_frames: 5000
