@@ -255,6 +255,15 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
         converged = stop_after is not None and (
             len(recent) >= stop_after and all(r["success"] for r in recent[-stop_after:])
         )
+        if converged:  # the policy that converged is the one tested: no update after it
+            bar.update(n)
+            log.info(
+                "the last %d training episodes all reached C: stopped at frame %d "
+                "(budget.stop_after_successes)",
+                stop_after,
+                done_frames,
+            )
+            break
         if done_frames >= int(budget.init_random_frames) and len(buffer) >= params.batch_size:
             for _ in range(int(budget.updates_per_batch)):
                 try:
@@ -308,14 +317,6 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
                 success=f"{np.mean([r['success'] for r in recent]):.0%}",
                 refresh=False,
             )
-        if converged:
-            log.info(
-                "the last %d training episodes all reached C: stopped at frame %d "
-                "(budget.stop_after_successes)",
-                stop_after,
-                done_frames,
-            )
-            break
     bar.close()
     if collector is not None:
         collector.shutdown()
