@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from conftest import ROOT
+from conftest import ROOT, run_app
 from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
@@ -136,6 +136,19 @@ def test_idle_charges_standing_and_turning_on_the_spot_not_driving():
     assert paid["stand"] == pytest.approx([-0.1] * 6)
     assert paid["turn"] == pytest.approx([-0.1] * 6)
     assert paid["drive"] == pytest.approx([0.0] * 6)
+
+
+def test_bad_idle_distance_is_a_config_error_in_the_app(tmp_path):
+    bad = run_app(
+        "mode=rollout",
+        "budget=smoke",
+        f"hydra.run.dir={tmp_path}",
+        "+reward.terms.idle.weight=0.1",
+        "+reward.terms.idle.min_distance=0",
+    )
+    assert bad.returncode != 0
+    assert "reward.terms.idle.min_distance must be > 0, got 0" in bad.stderr + bad.stdout
+    assert "Traceback" not in bad.stderr + bad.stdout
 
 
 def test_terminal_bonus_fires_once_and_ends_episode():
