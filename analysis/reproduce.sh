@@ -10,6 +10,9 @@
 # pieces' runs/ still adds to one set of results (a run in the sweep folder wins over its
 # earlier copy). OUT=DIR writes the results elsewhere (default: by study); SWEEP=DIR puts the
 # sweep folder elsewhere (default: runs/sweeps/<study>/<budget>).
+# JOBS=N runs N jobs at a time (default 2), each with cores / N torch threads unless a
+# threads=K override is given; the thread count changes a run's float sums, so pass threads=1
+# with JOBS=1 on a 2-core machine to repeat the runs of a JOBS=2 sweep there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 study=$1 budget=$2
