@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from mapexplore.analysis import NoRunsError, load_runs, tables
+from mapexplore.analysis import NoRunsError, figures, load_runs, tables
 from mapexplore.records import BASE_COLUMNS, TAIL_COLUMNS
 
 
@@ -197,11 +197,85 @@ def test_curiosity_grid_groups_the_final_test_by_k_and_alpha(tmp_path):
     assert low["completeness_mean"] == pytest.approx(0.55)
     assert low["map_completeness_seed_mean"] == pytest.approx((0.4 + 0.7) / 2)
     assert high["success_rate"] == pytest.approx(0.5) and high["runs"] == 1
-    from mapexplore.analysis import figures
 
     assert figures.save(figures.curiosity_grid(grid), tmp_path / "grid.png").stat().st_size > 1000
     # one (k, alpha) for every run: nothing to compare
     assert tables.curiosity_grid(runs.episodes[runs.episodes["curiosity_k"] == 0.4]).empty
+
+
+def test_tables_and_figures_keep_runs_of_different_settings_apart(tree, tmp_path):
+    """A k_tuning grid (two k values of one method) and a random_start study (two training
+    start modes) give one row per setting in every table, never one pooled row."""
+    root = tmp_path / "grid"
+    # k = 0.4: two seeds, both converge (success from the first episode); k = 1.2: none
+    for k, seed, finals, success in (
+        (0.4, 0, [0.9, 1.0], 1),
+        (0.4, 1, [0.7, 0.8], 1),
+        (1.2, 0, [0.3, 0.5], 0),
+    ):
+        rows = [_episode("train", i, 100 * (i + 1), 0.5, success) for i in range(4)]
+        rows += [
+            _episode("eval", i, 400, c, int(c > 0.93), eval_set="final")
+            for i, c in enumerate(finals)
+        ]
+        rows.append(
+            _episode(
+                "eval",
+                2,
+                400,
+                finals[0] / 2,
+                0,
+                plan="apartment2",
+                start="entry",
+                eval_set="transfer",
+            )
+        )
+        _write_run(root / f"k{k}_s{seed}", rows, seed=seed, k=(k, 10.0))
+    ep = load_runs(root).episodes
+    final = tables.final_performance(ep)
+    assert list(final["curiosity_k"]) == [0.4, 1.2]
+    assert list(final["runs"]) == [2, 1]
+    assert final["completeness_mean"].tolist() == pytest.approx([0.85, 0.4])
+    conv = tables.convergence(ep, window=2)
+    assert list(conv["curiosity_k"]) == [0.4, 1.2]
+    assert list(conv["converged_runs"]) == [2, 0]
+    assert conv["convergence_step_mean"].iloc[0] == 200
+    moved = tables.transfer(ep)
+    assert moved.set_index("curiosity_k")["completeness_mean"].to_dict() == pytest.approx(
+        {0.4: (0.45 + 0.35) / 2, 1.2: 0.15}
+    )
+    # alpha is the same for every run, so it does not split (or widen) the tables
+    assert "curiosity_alpha" not in final.columns
+    best = figures.best_episodes(load_runs(root))
+    assert sorted(best["curiosity_k"]) == [0.4, 1.2]
+    fig = figures.learning_curves(load_runs(root), window=2)
+    labels = sorted(line.get_label() for line in fig.axes[0].get_lines())
+    assert labels == [
+        "ddpg_curiosity (maze, curiosity_k=0.4)",
+        "ddpg_curiosity (maze, curiosity_k=1.2)",
+    ]
+    # the start modes of random_start, and the one-setting tree of the other tests
+    other = tmp_path / "starts"
+    for start, c in (("first", 0.9), ("uniform", 0.6)):
+        rows = [_episode("train", 0, 100, 0.5, 0), _episode("eval", 0, 100, c, 0, eval_set="final")]
+        _write_run(other / start, rows, start=start)
+    final = tables.final_performance(load_runs(other).episodes)
+    assert final.set_index("train_start")["completeness_mean"].to_dict() == pytest.approx(
+        {"first": 0.9, "uniform": 0.6}
+    )
+    plain = tables.final_performance(load_runs(tree).episodes)
+    assert not {"train_start", "curiosity_k", "slam"} & set(plain.columns)
+    # a setting that only follows the group (curiosity's k per training plan) adds nothing
+    per_plan = tmp_path / "per_plan"
+    for plan, k in (("maze", 0.8), ("apartment", 1.8)):
+        rows = [
+            _episode("train", 0, 100, 0.5, 0, plan=plan),
+            _episode("eval", 0, 100, 0.5, 0, plan=plan, eval_set="final"),
+        ]
+        _write_run(per_plan / plan, rows, plan=plan, k=(k, 10.0))
+    final = tables.final_performance(load_runs(per_plan).episodes)
+    assert sorted(final["trained_on"]) == ["apartment", "maze"]
+    assert "curiosity_k" not in final.columns
 
 
 def test_motion_table_finds_the_test_episodes_that_stand_still(tree):

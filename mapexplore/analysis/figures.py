@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from mapexplore.analysis.load import Runs
+from mapexplore.analysis.tables import GROUP, group_by
 
 
 def save(fig, path: Path) -> Path | None:
@@ -26,6 +27,16 @@ def save(fig, path: Path) -> Path | None:
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def _settings(row, by: list[str], shown: tuple[str, ...]) -> str:
+    """``", k=v"`` for every group column of ``by`` but those ``shown`` already (the varied
+    settings of :func:`mapexplore.analysis.tables.group_by`)."""
+    return "".join(
+        f", {c}={row[c]:g}" if isinstance(row[c], float) else f", {c}={row[c]}"
+        for c in by
+        if c not in shown
+    )
 
 
 def _smooth(y: np.ndarray, window: int) -> np.ndarray:
@@ -41,7 +52,10 @@ def learning_curves(runs: Runs, window: int = 10, trained_on: str | None = None)
     if train.empty:
         return None
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    for (method, plan), g in train.groupby(["method", "trained_on"], sort=True):
+    by = group_by(train)
+    for key, g in train.groupby(by, sort=True, dropna=False):
+        info = dict(zip(by, key, strict=True))
+        label = f"{info['method']} ({info['trained_on']}{_settings(info, by, tuple(GROUP))})"
         grid = np.linspace(g["env_steps"].min(), g["env_steps"].max(), 100)
         for ax, col in zip(axes, ("map_completeness", "actions"), strict=True):
             curves = []
@@ -54,7 +68,7 @@ def learning_curves(runs: Runs, window: int = 10, trained_on: str | None = None)
             if not curves:
                 continue
             c = np.array(curves)
-            (line,) = ax.plot(grid, c.mean(axis=0), label=f"{method} ({plan})")
+            (line,) = ax.plot(grid, c.mean(axis=0), label=label)
             if len(c) > 1:
                 ax.fill_between(
                     grid, c.min(axis=0), c.max(axis=0), alpha=0.2, color=line.get_color()
@@ -91,9 +105,11 @@ def completeness_over_episode(runs: Runs, plan: str | None = None):
         return None
     fig, ax = plt.subplots(figsize=(6, 3.8))
     ax.set_title(title, fontsize=8)
+    by = group_by(best, ["method", "floorplan"])
     for _, b in best.iterrows():
         t = traj[(traj["run"] == b["run"]) & (traj["episode"] == b["episode"])]
-        ax.plot(t["t"], t["map_completeness"], label=f"{b['method']} ({b['floorplan']})")
+        label = f"{b['method']} ({b['floorplan']}{_settings(b, by, ('method', 'floorplan'))})"
+        ax.plot(t["t"], t["map_completeness"], label=label)
     threshold = runs.episodes["threshold"].dropna()
     ax.axhline(float(threshold.iloc[0]) if len(threshold) else 0.93, ls="--", c="k", lw=0.8)
     ax.set_xlabel("step of the test episode")
@@ -139,15 +155,17 @@ def _tests(runs: Runs, plan: str | None, eval_set: str) -> pd.DataFrame:
 def best_episodes(
     runs: Runs, plan: str | None = None, eval_set: str = "final", among=None
 ) -> pd.DataFrame:
-    """The best evaluation episode per method and plan: highest completeness, then shortest
-    (of the runs ``among`` when given)."""
+    """The best evaluation episode per method and plan (and varied setting, see
+    :func:`mapexplore.analysis.tables.group_by`): highest completeness, then shortest (of
+    the runs ``among`` when given)."""
     ev = _tests(runs, plan, eval_set)
     if among is not None:
         ev = ev[ev["run"].isin(among)]
     if ev.empty:
         return ev
     ev = ev.sort_values(["map_completeness", "trajectory_length_m"], ascending=[False, True])
-    return ev.groupby(["method", "floorplan"], sort=True).head(1)
+    by = group_by(ev, ["method", "floorplan"])
+    return ev.groupby(by, sort=True, dropna=False).head(1)
 
 
 def _draw_plan(ax, plan_name: str) -> None:
@@ -174,13 +192,13 @@ def best_trajectories(runs: Runs, plan: str, eval_set: str = "final"):
         return None
     fig, ax = plt.subplots(figsize=(6, 5))
     _draw_plan(ax, plan)
+    by = group_by(best, ["method", "floorplan"])
     for _, b in best.iterrows():
         t = traj[(traj["run"] == b["run"]) & (traj["episode"] == b["episode"])]
+        setting = _settings(b, by, ("method", "floorplan"))
+        length, share = b["trajectory_length_m"], b["map_completeness"]
         ax.plot(
-            t["x"],
-            t["y"],
-            lw=1.2,
-            label=f"{b['method']}: {b['trajectory_length_m']:.2f} m, {b['map_completeness']:.0%}",
+            t["x"], t["y"], lw=1.2, label=f"{b['method']}{setting}: {length:.2f} m, {share:.0%}"
         )
     ax.set_title(title, fontsize=8)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))

@@ -8,6 +8,9 @@ Conventions (each table's docstring says which rows it reads):
   (shortest successful, else longest-mapping) trajectory length.
 * **Transfer** tables use the ``transfer`` rows (``eval.plans``), tagged with the plan and
   start they were measured on.
+* **Groups** are the method and the training plan, and also each of :data:`SETTINGS` (start
+  mode, SLAM, curiosity ``k`` and ``alpha``) that the runs of one such group vary, so that
+  runs of different settings are never pooled into one row.
 * **Seeds**: with several runs per group, ``runs`` counts them and ``across_seeds`` adds
   the mean of the per-run means with a 95 % percentile-bootstrap confidence interval and the
   interquartile mean (IQM, the mean of the middle 50 %), as rliable recommends for RL.
@@ -28,6 +31,27 @@ from scipy import stats
 from mapexplore.analysis import thesis
 
 GROUP = ["method", "trained_on"]
+#: Config columns that also split every table's groups, where the runs take more than one
+#: value of them (a ``k_tuning`` grid, ``random_start``'s two start modes): without them the
+#: runs of different settings would pool into one row of their method.
+SETTINGS = ["train_start", "slam", "curiosity_k", "curiosity_alpha"]
+
+
+def group_by(rows: pd.DataFrame, base: list[str] | None = None) -> list[str]:
+    """``base`` (default :data:`GROUP`) and every :data:`SETTINGS` column that takes more
+    than one value within one group of ``base`` in ``rows`` (missing values, as in the runs
+    of another reward, aside): a setting that only follows the group, such as curiosity's k
+    per training plan, adds nothing."""
+    base = list(base or GROUP)
+    if rows.empty:
+        return base
+    groups = rows.groupby(base, dropna=False)
+    varied = [
+        c
+        for c in SETTINGS
+        if c in rows.columns and c not in base and (groups[c].nunique() > 1).any()
+    ]
+    return [*base, *varied]
 
 
 def iqm(values) -> float:
@@ -116,7 +140,7 @@ def final_performance(episodes: pd.DataFrame) -> pd.DataFrame:
     """Fig. 5.2a / 5.5c: ``final`` evaluation per method and training plan, with the
     thesis's completeness, success and best trajectory beside ours where it reported them."""
     rows = episodes[(episodes["phase"] == "eval") & (episodes["eval_set"] == "final")]
-    table = _with_seeds(rows, GROUP)
+    table = _with_seeds(rows, group_by(episodes))
     if table.empty:
         return table
     ref = table.apply(lambda r: thesis.reported_test(r["method"], r["trained_on"]), axis=1)
@@ -127,7 +151,7 @@ def final_performance(episodes: pd.DataFrame) -> pd.DataFrame:
 
 def transfer(episodes: pd.DataFrame, by: list[str] | None = None) -> pd.DataFrame:
     """Transfer rows per group and evaluation plan (``floorplan``)."""
-    by = by or GROUP
+    by = group_by(episodes, by)
     rows = episodes[(episodes["phase"] == "eval") & (episodes["eval_set"] == "transfer")]
     return _with_seeds(rows, [*by, "floorplan"])
 
@@ -136,7 +160,7 @@ def generalization(episodes: pd.DataFrame, by: list[str] | None = None) -> pd.Da
     """Table 5.1: per group, completeness and success on the training plan (Env1) and on
     every other evaluated plan (Env2), with ``μ₂ − μ₁``; ``transfer`` rows only (the same
     starts and repeats on both plans). Thesis numbers beside ours where it reported them."""
-    by = by or GROUP
+    by = group_by(episodes, by)
     t = transfer(episodes, by)
     if t.empty:
         return pd.DataFrame(columns=[*by, "env2"])
@@ -179,9 +203,8 @@ def ddpg_vs_drqn(episodes: pd.DataFrame) -> pd.DataFrame:
         (episodes["phase"] == "eval") & episodes["eval_set"].isin(["final", "transfer"])
     ]
     rows = rows[rows["algo"].isin(["ddpg", "drqn", "dqn"])]
-    table = _with_seeds(
-        rows, ["method", "algo", "reward_structure", "trained_on", "eval_set", "floorplan"]
-    )
+    by = ["method", "algo", "reward_structure", "trained_on", "eval_set", "floorplan"]
+    table = _with_seeds(rows, group_by(episodes, by))
     if table.empty:
         return table
     ref = [thesis.drqn(m, p) for m, p in zip(table["method"], table["floorplan"], strict=True)]
@@ -210,7 +233,7 @@ def motion(
     ``stopped_runs``, the runs in which every such episode does. ``per_run`` gives one row
     per run (with its ``seed``) instead. Empty without kept poses.
     """
-    cols = [*GROUP, *(["seed", "run"] if per_run else []), "eval_set", "floorplan"]
+    cols = [*group_by(episodes), *(["seed", "run"] if per_run else []), "eval_set", "floorplan"]
     if trajectories.empty:
         return pd.DataFrame(columns=cols)
     per_episode = []
@@ -274,7 +297,7 @@ def curiosity_grid(episodes: pd.DataFrame) -> pd.DataFrame:
     ].dropna(subset=["curiosity_k", "curiosity_alpha"])
     if len(rows[["curiosity_k", "curiosity_alpha"]].drop_duplicates()) < 2:
         return pd.DataFrame(columns=cols)
-    return _with_seeds(rows, cols)
+    return _with_seeds(rows, group_by(rows, cols))
 
 
 def convergence_step(train_rows: pd.DataFrame, window: int = 10) -> float:
@@ -305,10 +328,11 @@ def convergence(episodes: pd.DataFrame, window: int = 10) -> pd.DataFrame:
     """Fig. 5.1c / 5.4d: convergence step per run, then per group across seeds, with the
     thesis's steps beside ours."""
     train = episodes[episodes["phase"] == "train"]
+    by = group_by(episodes)
     if train.empty:
-        return pd.DataFrame(columns=[*GROUP, "convergence_step"])
+        return pd.DataFrame(columns=[*by, "convergence_step"])
     per_run = (
-        train.groupby([*GROUP, "run"], dropna=False)
+        train.groupby([*by, "run"], dropna=False)
         .apply(
             lambda g: pd.Series(
                 {
@@ -321,11 +345,11 @@ def convergence(episodes: pd.DataFrame, window: int = 10) -> pd.DataFrame:
         .reset_index()
     )
     out = []
-    for key, g in per_run.groupby(GROUP, sort=True, dropna=False):
+    for key, g in per_run.groupby(by, sort=True, dropna=False):
         steps, first = g["convergence_step"], g["first_convergence_step"]
         out.append(
             {
-                **dict(zip(GROUP, key, strict=True)),
+                **dict(zip(by, key, strict=True)),
                 "runs": len(g),
                 "converged_runs": int(steps.notna().sum()),
                 "convergence_step_mean": steps.mean(),
