@@ -454,6 +454,42 @@ def test_a_results_folder_loads_like_its_runs_and_a_new_run_wins_over_its_copy(t
         load_runs(out)
 
 
+def test_reanalyse_rebuilds_a_results_folder_and_records_the_commit(tree, tmp_path):
+    """``analysis/reanalyse.sh`` reruns the notebook on a results folder alone, into itself,
+    and appends the command and commit to its COMMANDS.md; a folder that is not a results
+    folder is refused."""
+    import subprocess
+    from pathlib import Path
+
+    from mapexplore.analysis.load import export_records
+
+    repo = Path(__file__).resolve().parents[1]
+    full = load_runs(tree)
+    out = tmp_path / "results"
+    out.mkdir()
+    full.runs.to_csv(out / "runs.csv", index=False)
+    export_records(full, out)
+    (out / "COMMANDS.md").write_text("# How these results were made\n")
+    script = [str(repo / "analysis" / "reanalyse.sh"), str(out)]
+    done = subprocess.run(script, capture_output=True, text=True, cwd=repo)
+    assert done.returncode == 0, done.stderr
+    pd.testing.assert_frame_equal(
+        pd.read_csv(out / "test_performance.csv"),
+        tables.final_performance(full.episodes).reset_index(drop=True),
+        check_dtype=False,
+    )
+    assert not (out / "report.ipynb").exists()
+    commands = (out / "COMMANDS.md").read_text()
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=repo)
+    assert commands.startswith("# How these results were made")
+    assert f"records alone at {head.stdout.strip()}" in commands
+    assert f"python -m mapexplore.analysis {out} --out {out}" in commands
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    refused = subprocess.run([script[0], str(empty)], capture_output=True, text=True, cwd=repo)
+    assert refused.returncode == 2 and "not a results folder" in refused.stderr
+
+
 def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
     """``analysis/reproduce.sh`` stops before any sweep when ``OUT`` holds another budget's
     results, naming the ``OUT`` that keeps both."""
