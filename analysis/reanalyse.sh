@@ -7,6 +7,8 @@
 # A later analysis/reproduce.sh into the folder writes COMMANDS.md afresh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# the code the tables come from: results folders written by an earlier pass do not count
+commit="$(git rev-parse HEAD)$(git diff --quiet HEAD -- . ':!analysis/results' || echo ' (with uncommitted changes)')"
 for out in "$@"; do
   if [ ! -f "${out}/runs.csv" ] || [ ! -d "${out}/episodes" ]; then
     echo "error: ${out} is not a results folder (no runs.csv and episodes/)" >&2
@@ -16,7 +18,7 @@ for out in "$@"; do
   rm -f "${out}/report.ipynb"  # as in reproduce.sh: the tables and PNGs are the results
   {
     echo
-    echo "Analysed again from this folder's records alone at $(git rev-parse HEAD)$(git diff --quiet || echo ' (with uncommitted changes)'):"
+    echo "Analysed again from this folder's records alone at ${commit}:"
     echo
     echo '```'
     echo "python -m mapexplore.analysis ${out} --out ${out}"
