@@ -45,7 +45,9 @@ def _smooth(y: np.ndarray, window: int) -> np.ndarray:
 
 def learning_curves(runs: Runs, window: int = 10, trained_on: str | None = None):
     """Fig. 5.1a/b, 5.4a/b: smoothed map completeness and actions per training episode over
-    env steps, one line per method (mean over seeds) with a min-max band across seeds."""
+    env steps, one line per method (and varied setting, see
+    :func:`mapexplore.analysis.tables.group_by`; mean over seeds) with a min-max band across
+    seeds."""
     train = runs.episodes[runs.episodes["phase"] == "train"]
     if trained_on is not None:
         train = train[train["trained_on"] == trained_on]

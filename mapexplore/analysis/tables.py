@@ -227,11 +227,12 @@ def motion(
     :data:`STILL_TOL` in x, y or heading) and ``last_move_step`` (the step after which the
     pose never changes again; 0 for a robot that never moves), ``path_m`` (distance driven)
     and ``turn_rad`` (heading turned through, in absolute value), which tell a robot that
-    turns on the spot from one that stands still. Per method, training plan, eval set and
-    plan: their means, the largest ``last_move_step``, ``stopped_share``, the fraction of
-    episodes whose robot stands still from the first tenth of the episode to its end, and
-    ``stopped_runs``, the runs in which every such episode does. ``per_run`` gives one row
-    per run (with its ``seed``) instead. Empty without kept poses.
+    turns on the spot from one that stands still. Per method, training plan (and varied
+    setting, :func:`group_by`), eval set and plan: their means, the largest
+    ``last_move_step``, ``stopped_share``, the fraction of episodes whose robot stands still
+    from the first tenth of the episode to its end, and ``stopped_runs``, the runs in which
+    every such episode does. ``per_run`` gives one row per run (with its ``seed``) instead.
+    Empty without kept poses.
     """
     cols = [*group_by(episodes), *(["seed", "run"] if per_run else []), "eval_set", "floorplan"]
     if trajectories.empty:
