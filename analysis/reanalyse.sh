@@ -7,6 +7,10 @@
 # A later analysis/reproduce.sh into the folder writes COMMANDS.md afresh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+if [ $# -eq 0 ]; then
+  echo "usage: analysis/reanalyse.sh analysis/results/<study> [...]" >&2
+  exit 2
+fi
 # the code the tables come from: results folders written by an earlier pass do not count
 commit="$(git rev-parse HEAD)$(git diff --quiet HEAD -- . ':!analysis/results' || echo ' (with uncommitted changes)')"
 for out in "$@"; do

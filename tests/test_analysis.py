@@ -488,6 +488,8 @@ def test_reanalyse_rebuilds_a_results_folder_and_records_the_commit(tree, tmp_pa
     empty.mkdir()
     refused = subprocess.run([script[0], str(empty)], capture_output=True, text=True, cwd=repo)
     assert refused.returncode == 2 and "not a results folder" in refused.stderr
+    bare = subprocess.run([script[0]], capture_output=True, text=True, cwd=repo)
+    assert bare.returncode == 2 and "usage: analysis/reanalyse.sh" in bare.stderr
 
 
 def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
