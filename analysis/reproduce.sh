@@ -53,14 +53,21 @@ printf '%s\t%s\t%s\t%s\n' "${started_at}" "$((end - start))" "${cmd[*]}" "${host
 earlier=()
 if [ -f "${out}/runs.csv" ]; then earlier=("${out}"); fi
 python -m mapexplore.analysis "${sweep}" "${earlier[@]}" --out "${out}"
-# the sweep's job index, its rows added to (or replacing) those of earlier pieces
-python - "${sweep}/sweep_index.csv" "${out}/sweep_index.csv" <<'PY'
+# the sweep's job index, its rows added to (or replacing) those of earlier pieces; written
+# again from the jobs' status files, as Hydra's end-of-sweep callback does not run when a
+# launcher worker dies (killed, out of memory)
+python - "${sweep}" "${out}/sweep_index.csv" <<'PY'
 import sys
 from pathlib import Path
 
 import pandas as pd
 
-new, kept = map(Path, sys.argv[1:])
+from mapexplore.sweeps import INDEX_FILE, job_dirs, write_index
+
+sweep, kept = map(Path, sys.argv[1:])
+if job_dirs(sweep):
+    write_index(sweep)
+new = sweep / INDEX_FILE
 frames = [pd.read_csv(p) for p in (kept, new) if p.is_file()]
 if frames:
     index = pd.concat(frames).drop_duplicates("job_dir", keep="last").sort_values("job_dir")
