@@ -505,6 +505,22 @@ def test_reuse_training_gives_the_rows_of_a_job_that_trained_itself(tmp_path):
     assert "no such directory" in missing.stdout + missing.stderr
 
 
+@pytest.mark.parametrize("algo", ["ddpg", "drqn"])
+def test_same_seed_same_training_run(tmp_path, algo):
+    """Two jobs of one config and seed write the same training and test episodes, learning
+    updates included; another seed does not."""
+    args = (f"algo={algo}", "budget.frames=1000", "threads=1")
+
+    def rows(out):
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in _rows(out)]
+
+    first = rows(_train(tmp_path / "a", *args))
+    # episodes that ended long after the updates began (at the smoke budget's 100 frames)
+    assert max(int(r["env_steps"]) for r in first if r["phase"] == "train") >= 800
+    assert first == rows(_train(tmp_path / "b", *args))
+    assert first != rows(_train(tmp_path / "c", *args, "seed=1"))
+
+
 @pytest.mark.parametrize("algo", ["ddpg", "frontier"])
 def test_train_then_evaluate_transfer_in_one_job(tmp_path, algo):
     out = _train(tmp_path, f"algo={algo}", "eval.plans=[apartment2]", "eval.starts=all")
