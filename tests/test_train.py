@@ -295,6 +295,15 @@ def _rows(out):
         return list(csv.DictReader(f))
 
 
+def _timeless(rows):
+    """Episode rows without their wall time, the one column two equal runs may differ in."""
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
+def _episodes(out):
+    return _timeless(_rows(out))
+
+
 def test_kill_and_resume_keeps_episode_rows_continuous(tmp_path):
     import time
 
@@ -349,10 +358,7 @@ def test_resume_after_training_ended_only_tests_again(tmp_path):
     _train(tmp_path, *args)
     again = json.loads((out / "summary.json").read_text())
 
-    def strip(rows):
-        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
-
-    assert strip(_rows(out)) == strip(first)
+    assert _timeless(_rows(out)) == _timeless(first)
     assert (out / "eval_trajectories.csv").read_text() == poses
     assert again["frames"] == summary["frames"]
     assert again["transfer"] == summary["transfer"]
@@ -471,15 +477,12 @@ def test_reuse_training_gives_the_rows_of_a_job_that_trained_itself(tmp_path):
     assert summary["reused_training"] == str(source)
     assert summary["transfer"] == json.loads((whole / "summary.json").read_text())["transfer"]
 
-    def rows(out):
-        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in _rows(out)]
-
-    assert any(r["floorplan"] == "apartment2" for r in rows(reused))
-    assert rows(reused) == rows(whole)
+    assert any(r["floorplan"] == "apartment2" for r in _episodes(reused))
+    assert _episodes(reused) == _episodes(whole)
     assert (reused / "latest.pt").is_file() and (reused / "best_eval_map.png").is_file()
     # reusing the reused run again (its transfer rows replaced) gives the same rows
     again = _train(tmp_path / "again", *transfer, f"reuse_training={reused}")
-    assert rows(again) == rows(whole)
+    assert _episodes(again) == _episodes(whole)
     for out in (reused, again):
         poses = (out / "eval_trajectories.csv").read_text()
         assert poses == (whole / "eval_trajectories.csv").read_text()
@@ -511,14 +514,11 @@ def test_same_seed_same_training_run(tmp_path, algo):
     updates included; another seed does not."""
     args = (f"algo={algo}", "budget.frames=1000", "threads=1")
 
-    def rows(out):
-        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in _rows(out)]
-
-    first = rows(_train(tmp_path / "a", *args))
+    first = _episodes(_train(tmp_path / "a", *args))
     # episodes that ended long after the updates began (at the smoke budget's 100 frames)
     assert max(int(r["env_steps"]) for r in first if r["phase"] == "train") >= 800
-    assert first == rows(_train(tmp_path / "b", *args))
-    assert first != rows(_train(tmp_path / "c", *args, "seed=1"))
+    assert first == _episodes(_train(tmp_path / "b", *args))
+    assert first != _episodes(_train(tmp_path / "c", *args, "seed=1"))
 
 
 @pytest.mark.parametrize("algo", ["ddpg", "frontier"])
