@@ -34,21 +34,9 @@ started_at=$(git rev-parse HEAD)
 "${cmd[@]}" || echo "some jobs failed: see ${sweep}/sweep_index.csv"
 end=$(date +%s)
 mkdir -p "${sweep}" "${out}"
-# the host too: the same seed gives the same run on one kind of CPU, not across kinds
-host=$(python - <<'PY'
-import os
-import platform
-
-import torch
-
-cpu = platform.processor()
-if os.path.isfile("/proc/cpuinfo"):
-    with open("/proc/cpuinfo") as f:
-        names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-    cpu = names[0] if names else cpu
-print(f"{cpu or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}")
-PY
-)
+# the host too (CPU name, family and model, torch's kernel level): the same seed gives the
+# same run on one kind of CPU, not across kinds
+host=$(python -m mapexplore.host)
 printf '%s\t%s\t%s\t%s\n' "${started_at}" "$((end - start))" "${cmd[*]}" "${host}" >> "${out}/invocations.tsv"
 earlier=()
 if [ -f "${out}/runs.csv" ]; then earlier=("${out}"); fi

@@ -9,7 +9,8 @@ can only slow a run down); ``*_median`` keys give the median. Keys: ``steps_per_
 robot), ``robot_steps_per_s_16`` (a natively batched env of 16),
 ``serial_robot_steps_per_s_16`` (16 single envs in a ``SerialEnv``, for comparison),
 ``base_steps_per_s_1`` (one robot without mapping) and ``us_per_robot_step`` for physics,
-lidar and mapping measured on their own. With ``--train``: ``ddpg_updates_per_s`` (thesis
+lidar and mapping measured on their own, and ``machine``: the host line of
+:func:`mapexplore.host.describe`. With ``--train``: ``ddpg_updates_per_s`` (thesis
 DDPG, batch 64) and ``train_wall_s_per_10k_frames`` of a real training run.
 """
 
@@ -18,13 +19,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
 
 import numpy as np
 import torch
+
+from mapexplore.host import describe
 
 
 def _pin_one_core() -> None:
@@ -215,7 +217,7 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
         result[key], result[f"{key}_median"] = _best(measure, repeat)
     serial.close()
     result["us_per_robot_step"] = component_times(plan)
-    result["machine"] = f"{platform.machine()} {platform.processor() or ''}".strip()
+    result["machine"] = describe()
     result["torch"] = torch.__version__
     return result
 

@@ -558,6 +558,7 @@ def test_reproduce_adds_a_piece_to_the_results_of_a_sweep_folder_since_lost(tmp_
     assert listed[0] == "- aaaaaaa, 12 s: `python -m mapexplore earlier`"
     for line, seed in zip(listed[1:], (0, 1), strict=True):  # each piece names its host
         assert f"seed={seed}" in line and f" cores, torch {torch.__version__}: `" in line
+        assert "torch kernels" in line  # the CPU kind, not its name alone
     finals = pd.read_csv(out / "test_performance.csv")
     assert finals.loc[finals["method"] == "frontier", "runs"].item() == 2
 

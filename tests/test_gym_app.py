@@ -1,16 +1,19 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
 import gymnasium
 import numpy as np
 import pytest
+import torch
 from conftest import ROOT
 from gymnasium.utils.env_checker import check_env
 
 import mapexplore  # noqa: F401  (registers the Gymnasium id)
+from mapexplore.host import cpu_fields, describe
 from mapexplore.render import render_frame, save_animation
 
 
@@ -116,6 +119,44 @@ def test_benchmark_prints_json_line():
     for key in ("steps_per_s_1", "robot_steps_per_s_16", "serial_robot_steps_per_s_16"):
         assert result[key] > 0
     assert set(result["us_per_robot_step"]) == {"physics", "lidar", "mapping"}
+    assert f" cores, torch {torch.__version__}" in result["machine"]
+    assert "torch kernels" in result["machine"]
+
+
+CPUINFO = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 25
+model\t\t: 1
+model name\t: AMD EPYC 7B13
+
+processor\t: 1
+cpu family\t: 26
+model\t\t: 2
+model name\t: AMD EPYC
+"""
+
+
+def test_host_line_names_the_cpu_kind_and_torch_kernels(tmp_path):
+    """Two CPUs of one name but other generations get other host lines: a run's floats can
+    differ between them."""
+    fields = cpu_fields(CPUINFO)  # the first processor's block only
+    assert (fields["model name"], fields["cpu family"], fields["model"]) == (
+        "AMD EPYC 7B13",
+        "25",
+        "1",
+    )
+    path = tmp_path / "cpuinfo"
+    path.write_text(CPUINFO)
+    kernels = torch.backends.cpu.get_cpu_capability()
+    cores = os.cpu_count()
+    assert describe(path) == (
+        f"AMD EPYC 7B13 (family 25, model 1, torch kernels {kernels}), {cores} cores, "
+        f"torch {torch.__version__}"
+    )
+    path.write_text(CPUINFO.replace("model\t\t: 1", "model\t\t: 17"))
+    assert "(family 25, model 17, " in describe(path)
+    line = describe(tmp_path / "none")  # no /proc/cpuinfo (macOS, Windows): no numbers
+    assert line.endswith(f"(torch kernels {kernels}), {cores} cores, torch {torch.__version__}")
 
 
 def test_mp4(tmp_path, maze):
