@@ -521,6 +521,47 @@ def test_same_seed_same_training_run(tmp_path, algo):
     assert first != _episodes(_train(tmp_path / "c", *args, "seed=1"))
 
 
+def test_repeat_checks_a_recorded_run_on_this_machine(tmp_path):
+    """``python -m mapexplore.repeat`` trains a recorded run again for its first training
+    episodes and finds them equal to the record on the machine that made it; a record they
+    differ from is named by episode and column."""
+    from mapexplore.repeat import first_difference, train_rows
+
+    args = ("budget=smoke", "device=cpu", "budget.frames=1000", "threads=1")
+    record = _train(tmp_path / "record", *args[2:]) / "episodes.csv"
+    out = tmp_path / "repeats.csv"
+    cmd = [sys.executable, "-m", "mapexplore.repeat", str(record), "--episodes", "6"]
+    done = subprocess.run(
+        [*cmd, "--out", str(out), "--", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    verdict = json.loads(done.stdout.strip().splitlines()[-1])
+    assert verdict["repeats"] is True and verdict["episodes"] == 6
+    assert "torch kernels" in verdict["host"]
+    with open(out, newline="") as f:
+        assert [r["repeats"] for r in csv.DictReader(f)] == ["True"]
+    expected = train_rows(record)[:6]
+    assert int(expected[-1]["env_steps"]) > 100  # episodes after the updates began
+    assert first_difference(expected, expected) is None
+    changed = [dict(r) for r in expected]
+    changed[4]["map_completeness"] = "0.5"
+    changed[2]["wall_time_s"] = "0"  # not compared: two equal runs differ in it
+    assert first_difference(expected, changed) == (4, "map_completeness")
+    # a missing record is a clear error before any training
+    missing = subprocess.run(
+        [*cmd[:3], str(tmp_path / "none.csv"), "--", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert missing.returncode == 2 and "no such record" in missing.stderr
+
+
 @pytest.mark.parametrize("algo", ["ddpg", "frontier"])
 def test_train_then_evaluate_transfer_in_one_job(tmp_path, algo):
     out = _train(tmp_path, f"algo={algo}", "eval.plans=[apartment2]", "eval.starts=all")
