@@ -12,7 +12,7 @@ if [ $# -eq 0 ]; then
   exit 2
 fi
 # the code the tables come from: results folders written by an earlier pass do not count
-commit="$(git rev-parse HEAD)$(git diff --quiet HEAD -- . ':!analysis/results' || echo ' (with uncommitted changes)')"
+commit="$(python -m mapexplore.host --commit)"
 for out in "$@"; do
   if [ ! -f "${out}/runs.csv" ] || [ ! -d "${out}/episodes" ]; then
     echo "error: ${out} is not a results folder (no runs.csv and episodes/)" >&2

@@ -35,7 +35,7 @@ check "${avx2[*]}" "${r176}/method-ddpg_baseline_seed-0.csv" 16 "${ddpg[@]}" bud
 {
   echo "# How these results were made"
   echo
-  echo "\`analysis/repeats.sh\` at $(git rev-parse HEAD)$(git diff --quiet HEAD -- . ':!analysis/results' || echo ' (with uncommitted changes)'),"
+  echo "\`analysis/repeats.sh\` at $(python -m mapexplore.host --commit),"
   echo "on $(python -m mapexplore.host). Each row of \`repeats.csv\` is one"
   echo "\`python -m mapexplore.repeat\` of the script, with its overrides and kernel caps."
 } > "${out}/COMMANDS.md"

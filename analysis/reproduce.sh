@@ -66,7 +66,7 @@ rm -f "${out}/report.ipynb"  # the executed notebook is large; the tables and PN
   echo "# How these results were made"
   echo
   # uncommitted code, that is: the results this script has just written do not count
-  echo "commit: sweep started at ${started_at}, analysed at $(git rev-parse HEAD)$(git diff --quiet HEAD -- . ':!analysis/results' || echo ' (with uncommitted changes)')"
+  echo "commit: sweep started at ${started_at}, analysed at $(python -m mapexplore.host --commit)"
   echo "machine: $(uname -m), $(nproc) cores; $(python -c 'import torch; print("torch", torch.__version__)')"
   echo "grid: $(($(wc -l < "${out}/sweep_index.csv") - 1)) jobs, ${jobs} at a time (jobs completed by an earlier invocation are skipped; each run's own training time is in runs.csv)"
   echo

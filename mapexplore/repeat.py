@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mapexplore.host import describe
+from mapexplore.host import commit, describe
 
 #: environment variables that cap the vector instructions of torch's, MKL's and oneDNN's kernels
 KERNEL_ENV = ("ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "ONEDNN_MAX_CPU_ISA")
@@ -90,21 +90,6 @@ def _train_until(overrides: list[str], folder: Path, episodes: int, timeout: flo
     return path
 
 
-def _commit() -> str:
-    """The checkout's commit, ``+`` when its code has uncommitted changes; empty outside git."""
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(  # results written since do not count, as in reproduce.sh
-            ["git", "diff", "--quiet", "HEAD", "--", ".", ":!analysis/results"],
-            capture_output=True,
-        )
-    except (OSError, subprocess.CalledProcessError):
-        return ""
-    return head + ("+" if dirty.returncode else "")
-
-
 def repeat(record: Path, overrides: list[str], episodes: int = 8, timeout: float = 3600.0) -> dict:
     """Train the recorded run again for its first ``episodes`` training episodes; the verdict."""
     if not record.is_file():
@@ -121,7 +106,7 @@ def repeat(record: Path, overrides: list[str], episodes: int = 8, timeout: float
     if diff is None and len(got) < episodes:
         raise RepeatError(f"the job ended after {len(got)} of {episodes} training episodes")
     return {
-        "commit": _commit(),
+        "commit": commit(),
         "record": str(record),
         "overrides": " ".join(overrides),
         "host": describe(),

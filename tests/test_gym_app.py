@@ -13,7 +13,7 @@ from conftest import ROOT
 from gymnasium.utils.env_checker import check_env
 
 import mapexplore  # noqa: F401  (registers the Gymnasium id)
-from mapexplore.host import cpu_fields, describe
+from mapexplore.host import DIRTY, commit, cpu_fields, describe
 from mapexplore.render import render_frame, save_animation
 
 
@@ -157,6 +157,32 @@ def test_host_line_names_the_cpu_kind_and_torch_kernels(tmp_path):
     assert "(family 25, model 17, " in describe(path)
     line = describe(tmp_path / "none")  # no /proc/cpuinfo (macOS, Windows): no numbers
     assert line.endswith(f"(torch kernels {kernels}), {cores} cores, torch {torch.__version__}")
+
+
+def test_commit_names_uncommitted_code_but_not_results(tmp_path):
+    """The commit the results scripts record: a changed file marks it, a file written under
+    ``analysis/results`` (what the script itself has just made) does not."""
+    repo = tmp_path / "repo"
+    (repo / "analysis" / "results").mkdir(parents=True)
+    (repo / "code.py").write_text("a = 1\n")
+    (repo / "analysis" / "results" / "runs.csv").write_text("seed\n0\n")
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True)
+
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "x")
+    head = subprocess.run(
+        ["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
+    assert commit(repo) == head
+    (repo / "analysis" / "results" / "runs.csv").write_text("seed\n1\n")
+    assert commit(repo) == head
+    (repo / "code.py").write_text("a = 2\n")
+    assert commit(repo) == head + DIRTY
+    (tmp_path / "plain").mkdir()
+    assert commit(tmp_path / "plain") == ""  # not a checkout
 
 
 def test_mp4(tmp_path, maze):

@@ -560,6 +560,16 @@ def test_repeat_checks_a_recorded_run_on_this_machine(tmp_path):
         timeout=120,
     )
     assert missing.returncode == 2 and "no such record" in missing.stderr
+    # more episodes than the record holds, or none, are clear errors before any training
+    for episodes, message in (("1000", "training episodes, not 1000"), ("0", "at least 1")):
+        bad = subprocess.run(
+            [*cmd[:4], "--episodes", episodes, "--", *args],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert bad.returncode == 2 and message in bad.stderr, bad.stderr[-2000:]
 
 
 @pytest.mark.parametrize("algo", ["ddpg", "frontier"])
