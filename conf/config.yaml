@@ -14,7 +14,7 @@ defaults:
 
 mode: train                    # train | eval | rollout
 study: null                    # set by conf/experiment/*: names the sweep directory
-dry_run: false                 # multirun: list the jobs (and write sweep_index.csv), run none
+dry_run: false                 # run none: multirun lists the jobs (and writes sweep_index.csv), one run prints its config
 threads: null                  # torch threads per job (null: all cores, shared among parallel jobs)
 checkpoint: null               # eval: the latest.pt / best.pt to evaluate
 resume: false                  # train: continue from <run dir>/latest.pt if it exists

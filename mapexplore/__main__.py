@@ -81,6 +81,16 @@ def _app(cfg: DictConfig) -> None:
     hc = HydraConfig.get()
     out_dir = Path(hc.runtime.output_dir)
     if hc.mode != RunMode.MULTIRUN:
+        if bool(cfg.get("dry_run", False)):  # the composed job, as it would run; none run
+            from omegaconf.errors import OmegaConfBaseException
+
+            try:
+                print(OmegaConf.to_yaml(cfg, resolve=True), end="")
+            except OmegaConfBaseException as exc:
+                log.error("the config does not resolve: %s", exc)
+                sys.exit(2)
+            log.info("dry run: nothing was run")
+            return
         _set_threads(cfg, 1)
         try:
             _dispatch(cfg, out_dir)

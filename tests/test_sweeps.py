@@ -11,6 +11,7 @@ import sys
 import time
 
 import pytest
+import yaml
 from conftest import ROOT, run_app
 
 GRIDS = {
@@ -37,6 +38,24 @@ def test_dry_run_lists_each_study_grid(tmp_path, study):
     assert {r["status"] for r in rows} == {"dry_run"}
     assert len({r["overrides"] for r in rows}) == GRIDS[study]  # every job distinct
     assert not any((tmp_path / r["job_dir"] / "episodes.csv").exists() for r in rows)
+
+
+def test_dry_run_of_one_job_prints_its_config_and_trains_nothing(tmp_path):
+    run_dir = tmp_path / "run"
+    args = ("+experiment=ddpg_vs_drqn", "method=drqn_baseline", "+reward.terms.idle.weight=0.1")
+    proc = run_app(*args, "dry_run=true", f"hydra.run.dir={run_dir}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    logged = [line for line in proc.stdout.splitlines() if line.startswith("[")]  # Hydra's log
+    cfg = yaml.safe_load("\n".join(line for line in proc.stdout.splitlines() if line not in logged))
+    assert cfg["algo"]["name"] == "drqn"
+    assert cfg["reward"]["terms"]["idle"] == {"weight": 0.1}  # the added term
+    assert cfg["reward"]["terms"]["map_completed"]["threshold"] == 0.93  # resolved
+    assert any("nothing was run" in line for line in logged)
+    assert not (run_dir / "episodes.csv").exists()
+    bad = run_app("dry_run=true", "episode.max_steps=${nowhere}", f"hydra.run.dir={run_dir}")
+    assert bad.returncode == 2
+    assert "does not resolve" in bad.stdout + bad.stderr
+    assert "Traceback" not in bad.stdout + bad.stderr
 
 
 def test_study_sweep_dir_is_stable_and_jobs_are_named_by_overrides():
