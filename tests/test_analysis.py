@@ -37,7 +37,16 @@ def _episode(phase, i, steps, c, success, *, plan="maze", start="entrance", eval
 
 
 def _write_run(
-    path, rows, *, algo="ddpg", reward="curiosity", plan="maze", seed=0, start="first", k=None
+    path,
+    rows,
+    *,
+    algo="ddpg",
+    reward="curiosity",
+    plan="maze",
+    seed=0,
+    start="first",
+    k=None,
+    terms=None,
 ):
     path.mkdir(parents=True)
     df = pd.DataFrame(rows)
@@ -56,6 +65,8 @@ def _write_run(
     }
     if k is not None:  # (novelty distance, bonus) of the curiosity reward
         config["reward"] = {"terms": {"curiosity": {"k": k[0], "alpha": k[1]}}}
+    if terms is not None:  # added reward terms, as +reward.terms.NAME.weight=... gives
+        config.setdefault("reward", {"terms": {}})["terms"].update(terms)
     (path / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
     choices = {"hydra": {"runtime": {"choices": {"reward": reward, "algo": algo}}}}
     (path / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump(choices))
@@ -276,6 +287,28 @@ def test_tables_and_figures_keep_runs_of_different_settings_apart(tree, tmp_path
     final = tables.final_performance(load_runs(per_plan).episodes)
     assert sorted(final["trained_on"]) == ["apartment", "maze"]
     assert "curiosity_k" not in final.columns
+    # a run with an added idle cost beside one without: the absent term weighs 0, and
+    # the two are two rows, from a runs tree and from a results folder written before the
+    # column existed alike
+    idle = tmp_path / "idle"
+    for name, terms, c in (("plain", None, 0.3), ("idle", {"idle": {"weight": 0.1}}, 0.7)):
+        rows = [_episode("train", 0, 100, 0.5, 0), _episode("eval", 0, 100, c, 0, eval_set="final")]
+        _write_run(idle / name, rows, reward="baseline", terms=terms)
+    runs = load_runs(idle)
+    final = tables.final_performance(runs.episodes)
+    assert final.set_index("idle_weight")["completeness_mean"].to_dict() == pytest.approx(
+        {0.0: 0.3, 0.1: 0.7}
+    )
+    assert "time_penalty_weight" not in final.columns  # not varied
+    folder = tmp_path / "idle_results"
+    (folder / "episodes").mkdir(parents=True)
+    runs.runs.drop(columns=["idle_weight", "time_penalty_weight"]).to_csv(
+        folder / "runs.csv", index=False
+    )
+    for run in runs.runs["run"]:
+        (folder / "episodes" / f"{run}.csv").write_text((idle / run / "episodes.csv").read_text())
+    kept = load_runs(folder)
+    assert kept.runs["idle_weight"].tolist() == [0.0, 0.0]  # no record of a weight: none
 
 
 def test_motion_table_finds_the_test_episodes_that_stand_still(tree):

@@ -38,7 +38,12 @@ CONFIG_KEYS = {
     "threshold": "episode.completeness_threshold",
     "curiosity_k": "reward.terms.curiosity.k",
     "curiosity_alpha": "reward.terms.curiosity.alpha",
+    "idle_weight": "reward.terms.idle.weight",
+    "time_penalty_weight": "reward.terms.time_penalty.weight",
 }
+#: Weights of the reward terms that are added to a reward from the command line
+#: (``+reward.terms.idle.weight=...``): a run without the term has weight 0.
+ADDED_TERMS = ["idle_weight", "time_penalty_weight"]
 #: Hydra group choices joined as columns (``reward`` becomes ``reward_structure``: the
 #: episode rows' ``reward`` is the episode's reward).
 CHOICES = {"reward": "reward_structure", "method": "method", "slam": "slam"}
@@ -162,6 +167,7 @@ def _run_columns(run_dir: Path, root: Path) -> dict:
     row["sweep"] = str(run_dir.parent.relative_to(root)) if run_dir != root else ""
     for col, key in CONFIG_KEYS.items():
         row[col] = _select(cfg, key)
+    _weigh_added_terms(row)
     for key, col in CHOICES.items():
         row[col] = choices.get(key)
     if row["algo"] == "frontier":
@@ -171,6 +177,11 @@ def _run_columns(run_dir: Path, root: Path) -> dict:
             "frontier" if row["algo"] == "frontier" else f"{row['algo']}_{row['reward_structure']}"
         )
     return row
+
+
+def _weigh_added_terms(row: dict) -> None:
+    for col in ADDED_TERMS:
+        row[col] = 0.0 if row.get(col) is None else float(row[col])
 
 
 def find_run_dirs(root: Path) -> list[Path]:
@@ -242,6 +253,7 @@ def _load_results(root: Path, episodes: list, runs: list, skipped: list, kept: d
     loaded = {row["run"] for row in runs}
     columns = ["run", "sweep", *CONFIG_KEYS, *CHOICES.values()]
     for row in table.astype(object).where(table.notna(), None).to_dict("records"):
+        _weigh_added_terms(row)  # runs.csv written before the columns existed
         run = str(row["run"])
         if run in loaded or run in kept:
             continue

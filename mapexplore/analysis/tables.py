@@ -9,8 +9,9 @@ Conventions (each table's docstring says which rows it reads):
 * **Transfer** tables use the ``transfer`` rows (``eval.plans``), tagged with the plan and
   start they were measured on.
 * **Groups** are the method and the training plan, and also each of :data:`SETTINGS` (start
-  mode, SLAM, curiosity ``k`` and ``alpha``) that the runs of one such group vary, so that
-  runs of different settings are never pooled into one row.
+  mode, SLAM, curiosity ``k`` and ``alpha``, the weights of added reward terms) that the
+  runs of one such group vary, so that runs of different settings are never pooled into
+  one row.
 * **Seeds**: with several runs per group, ``runs`` counts them and ``across_seeds`` adds
   the mean of the per-run means with a 95 % percentile-bootstrap confidence interval and the
   interquartile mean (IQM, the mean of the middle 50 %), as rliable recommends for RL.
@@ -32,9 +33,17 @@ from mapexplore.analysis import thesis
 
 GROUP = ["method", "trained_on"]
 #: Config columns that also split every table's groups, where the runs take more than one
-#: value of them (a ``k_tuning`` grid, ``random_start``'s two start modes): without them the
-#: runs of different settings would pool into one row of their method.
-SETTINGS = ["train_start", "slam", "curiosity_k", "curiosity_alpha"]
+#: value of them (a ``k_tuning`` grid, ``random_start``'s two start modes, a run with an
+#: added idle cost beside runs without): without them the runs of different settings would
+#: pool into one row of their method.
+SETTINGS = [
+    "train_start",
+    "slam",
+    "curiosity_k",
+    "curiosity_alpha",
+    "idle_weight",
+    "time_penalty_weight",
+]
 
 
 def group_by(rows: pd.DataFrame, base: list[str] | None = None) -> list[str]:
