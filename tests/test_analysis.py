@@ -287,9 +287,8 @@ def test_tables_and_figures_keep_runs_of_different_settings_apart(tree, tmp_path
     final = tables.final_performance(load_runs(per_plan).episodes)
     assert sorted(final["trained_on"]) == ["apartment", "maze"]
     assert "curiosity_k" not in final.columns
-    # a run with an added idle cost beside one without: the absent term weighs 0, and
-    # the two are two rows, from a runs tree and from a results folder written before the
-    # column existed alike
+    # a run with an added idle cost beside one without: two rows, the absent term weighing
+    # 0; a results folder written before the column existed loads with weight 0 too
     idle = tmp_path / "idle"
     for name, terms, c in (("plain", None, 0.3), ("idle", {"idle": {"weight": 0.1}}, 0.7)):
         rows = [_episode("train", 0, 100, 0.5, 0), _episode("eval", 0, 100, c, 0, eval_set="final")]
