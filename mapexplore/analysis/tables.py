@@ -30,20 +30,14 @@ import pandas as pd
 from scipy import stats
 
 from mapexplore.analysis import thesis
+from mapexplore.analysis.load import ADDED_TERMS
 
 GROUP = ["method", "trained_on"]
 #: Config columns that also split every table's groups, where the runs take more than one
 #: value of them (a ``k_tuning`` grid, ``random_start``'s two start modes, a run with an
 #: added idle cost beside runs without): without them the runs of different settings would
 #: pool into one row of their method.
-SETTINGS = [
-    "train_start",
-    "slam",
-    "curiosity_k",
-    "curiosity_alpha",
-    "idle_weight",
-    "time_penalty_weight",
-]
+SETTINGS = ["train_start", "slam", "curiosity_k", "curiosity_alpha", *ADDED_TERMS]
 
 
 def group_by(rows: pd.DataFrame, base: list[str] | None = None) -> list[str]:
