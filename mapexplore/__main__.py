@@ -1,60 +1,48 @@
-"""``python -m mapexplore``: the Hydra app."""
+"""``python -m mapexplore``: the Hydra app. ``--help`` describes it."""
 
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from mapexplore.envs.factory import ConfigError
+from mapexplore.config import register_resolvers
+from mapexplore.errors import ConfigError, MapexploreError
 
 log = logging.getLogger("mapexplore")
 
+register_resolvers()
 
-def run(cfg: DictConfig, out_dir: Path) -> dict:
+#: The configs: ``mapexplore/conf`` in an installed wheel, the repository's ``conf/`` in a
+#: source checkout.
+_PACKAGED = Path(__file__).resolve().parent / "conf"
+CONFIG_PATH = str(_PACKAGED if _PACKAGED.is_dir() else Path(__file__).resolve().parents[1] / "conf")
+
+
+def run_job(cfg: DictConfig, out_dir: Path, asked_algo: str | None = None) -> dict:
     """Run the configured job into ``out_dir`` and return its summary (callable from tests)."""
-    from mapexplore.envs.factory import make_env, make_sim_params
-    from mapexplore.rollout import WallAvoider, run_rollout
+    from mapexplore.config.schema import validate
 
-    if cfg.env.get("num_envs") not in (None, 1):
-        raise ConfigError("the rollout job drives one robot: set env.num_envs=null")
-    env = make_env(cfg, seed=int(cfg.seed), emit_map=True)
-    env.set_seed(int(cfg.seed))
-    robot = make_sim_params(OmegaConf.to_container(cfg.env, resolve=True)).robot
-    policy = WallAvoider(robot.max_linear, robot.max_angular, seed=int(cfg.seed))
-    r = cfg.rollout
-    return run_rollout(
-        env,
-        policy,
-        int(r.steps),
-        out_dir,
-        gif=bool(r.gif),
-        frame_every=int(r.frame_every),
-        scale=float(r.scale),
-    )
-
-
-def _dispatch(cfg: DictConfig, out_dir: Path) -> dict:
+    validate(cfg)
     if cfg.mode == "train":
-        from mapexplore.train import train
+        from mapexplore.jobs.train import train
 
         return train(cfg, out_dir)
     if cfg.mode == "eval":
-        from mapexplore.evaluation import evaluate_run
+        from mapexplore.jobs.evaluate import evaluate_run
 
-        return evaluate_run(cfg, out_dir)
-    if cfg.mode == "rollout":
-        return run(cfg, out_dir)
-    raise ConfigError(f"mode must be rollout, train or eval, got {cfg.mode!r}")
+        return evaluate_run(cfg, out_dir, asked_algo)
+    from mapexplore.jobs.rollout import rollout
+
+    return rollout(cfg, out_dir)
 
 
 def _set_threads(cfg: DictConfig, parallel_jobs: int) -> None:
     """``threads``, or the cores shared among the launcher's parallel jobs."""
-    import os
-
     import torch
 
     cores = os.cpu_count() or 1
@@ -67,40 +55,63 @@ def _set_threads(cfg: DictConfig, parallel_jobs: int) -> None:
         torch.set_num_threads(int(threads))
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
-def _app(cfg: DictConfig) -> None:
-    import traceback
+def _asked_algo(overrides: list[str]) -> str | None:
+    """The ``algo=`` of the command line, if any."""
+    given = [o.split("=", 1)[1] for o in overrides if o.startswith("algo=")]
+    return given[-1] if given else None
 
-    from hydra.core.hydra_config import HydraConfig
-    from hydra.types import RunMode
 
-    from mapexplore.floorplan.model import FloorPlanError
-    from mapexplore.sweeps import read_status, write_status
-    from mapexplore.train import TrainingError
+def _drop_empty(out_dir: Path) -> None:
+    """A job that failed on its config leaves no run folder: only Hydra's files were there."""
+    import shutil
 
-    hc = HydraConfig.get()
-    out_dir = Path(hc.runtime.output_dir)
-    if hc.mode != RunMode.MULTIRUN:
-        if bool(cfg.get("dry_run", False)):  # the composed job, as it would run; none run
-            from omegaconf.errors import OmegaConfBaseException
+    from mapexplore.run.recorder import RunDir
 
-            try:
-                print(OmegaConf.to_yaml(cfg, resolve=True), end="")
-            except OmegaConfBaseException as exc:
-                log.error("the config does not resolve: %s", exc)
-                sys.exit(2)
-            log.info("dry run: nothing was run")
+    if not out_dir.is_dir() or RunDir(out_dir).holds_run():
+        return
+    if all(p.name in (".hydra", "__main__.log", "job_status.json") for p in out_dir.iterdir()):
+        shutil.rmtree(out_dir, ignore_errors=True)
+
+
+def _dry_run(cfg: DictConfig) -> None:
+    """The composed job, as it would run; none runs."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        print(OmegaConf.to_yaml(cfg, resolve=True), end="")
+    except OmegaConfBaseException as exc:
+        raise ConfigError(f"the config does not resolve: {exc}") from exc
+    log.info("dry run: nothing was run")
+
+
+def _single(cfg: DictConfig, out_dir: Path, overrides: list[str]) -> None:
+    try:
+        if bool(cfg.dry_run):
+            _dry_run(cfg)
+            _drop_empty(out_dir)
             return
         _set_threads(cfg, 1)
-        try:
-            _dispatch(cfg, out_dir)
-        except (ConfigError, FloorPlanError, TrainingError) as exc:
-            log.error("%s", exc)
+        run_job(cfg, out_dir, _asked_algo(overrides))
+    except MapexploreError as exc:
+        log.error("%s", exc)
+        if isinstance(exc, ConfigError):
+            _drop_empty(out_dir)
+        sys.exit(2)
+    except OSError as exc:
+        if exc.errno == 28:  # ENOSPC
+            log.error("the disk is full: %s", exc)
             sys.exit(2)
-        return
-    # one job of a sweep: never stop the others; record the outcome for sweep_index.csv
+        raise
+
+
+def _sweep_job(cfg: DictConfig, out_dir: Path, hc) -> None:
+    """One job of a sweep: never stop the others; record the outcome for sweep_index.csv."""
+    import traceback
+
+    from mapexplore.sweeps import read_status, write_status
+
     overrides = list(hc.overrides.task)
-    if bool(cfg.get("dry_run", False)):
+    if bool(cfg.dry_run):
         write_status(out_dir, "dry_run", overrides=overrides)
         log.info("dry run: %s", " ".join(overrides))
         return
@@ -110,19 +121,53 @@ def _app(cfg: DictConfig) -> None:
     _set_threads(cfg, int(OmegaConf.select(hc, "launcher.n_jobs", default=1) or 1))
     write_status(out_dir, "running", overrides=overrides, error="")
     try:
-        _dispatch(cfg, out_dir)
+        run_job(cfg, out_dir, _asked_algo(overrides))
     except Exception as exc:  # any failure is this job's result, not the sweep's end
-        known = isinstance(exc, (ConfigError, FloorPlanError, TrainingError))
+        known = isinstance(exc, MapexploreError)
         log.error("job failed: %s", exc if known else traceback.format_exc())
         write_status(out_dir, "failed", error=f"{type(exc).__name__}: {exc}")
         return
     write_status(out_dir, "completed")
 
 
+@hydra.main(version_base="1.3", config_path=CONFIG_PATH, config_name="config")
+def _app(cfg: DictConfig) -> None:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    hc = HydraConfig.get()
+    out_dir = Path(hc.runtime.output_dir)
+    if hc.mode == RunMode.MULTIRUN:
+        _sweep_job(cfg, out_dir, hc)
+    else:
+        _single(cfg, out_dir, list(hc.overrides.task))
+
+
+def _schema_plus(argv: list[str]) -> list[str]:
+    """``+key=value`` for a key the schema declares is a plain override (the ``+`` that
+    options needed before they had a schema default)."""
+    from mapexplore.config.schema import declared_keys
+
+    known = declared_keys()
+    return [a[1:] if a.startswith("+") and not a.startswith("++") and
+            a[1:].split("=", 1)[0] in known else a for a in argv]  # fmt: skip
+
+
 def main() -> None:
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
     from mapexplore import sweeps
 
-    _app()
+    sys.argv[1:] = _schema_plus(sys.argv[1:])
+    os.environ.setdefault("HYDRA_FULL_ERROR", "1")  # config errors reach the handler below
+    try:
+        _app()
+    except (HydraException, OmegaConfBaseException) as exc:
+        cause = exc.__cause__ if exc.__cause__ is not None else None
+        detail = f": {str(cause).splitlines()[0]}" if cause is not None else ""
+        print(f"config error: {str(exc).splitlines()[0]}{detail}", file=sys.stderr)
+        sys.exit(2)
     if sweeps.FAILED:
         sys.exit(1)
 

@@ -100,10 +100,13 @@ def training_figures(frames: int = 10_000, updates: int = 200) -> dict:
     from hydra import compose, initialize_config_dir
     from tensordict import TensorDict
 
+    from mapexplore.__main__ import CONFIG_PATH
     from mapexplore.agents.ddpg import DDPGAgent, DDPGParams
-    from mapexplore.train import train
+    from mapexplore.config import register_resolvers
+    from mapexplore.jobs.train import train
 
-    conf = Path(__file__).resolve().parents[1] / "conf"
+    register_resolvers()
+    conf = CONFIG_PATH
     with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
         cfg = compose(
             "config",

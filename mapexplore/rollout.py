@@ -1,16 +1,13 @@
-"""A scripted explorer and a rollout that records its map, trajectory and frames.
-
-This is the project's main job until learning agents exist: it shows the whole pipeline
-(plan → physics → lidar → mapping → outputs) working on a laptop in seconds.
+"""A scripted explorer and a rollout that records its map, trajectory and frames
+(``mode=rollout``, :mod:`mapexplore.jobs.rollout`): the whole pipeline (plan → physics →
+lidar → mapping → files) in seconds, without learning.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -63,7 +60,7 @@ def run_rollout(
     env,
     policy: WallAvoider,
     steps: int,
-    out_dir: Path,
+    run,
     *,
     gif: bool = True,
     frame_every: int = 2,
@@ -72,15 +69,13 @@ def run_rollout(
     """Drive ``policy`` in a single-robot env from :func:`make_env` for ``steps`` control
     steps or until the episode ends (map completed, or the episode's step limit).
 
-    Writes ``map.png``, ``map.pgm``/``map.yaml`` (ROS map_server), ``trajectory.csv``,
-    ``summary.json`` and, with ``gif``, ``episode.gif`` into ``out_dir``; returns the summary.
+    ``run`` (a :class:`~mapexplore.run.recorder.RunDir`) writes ``map.png``,
+    ``map.pgm``/``map.yaml`` (ROS map_server), ``trajectory.csv``, ``summary.json`` and,
+    with ``gif``, ``episode.gif``; returns the summary.
     """
-    from PIL import Image
+    from mapexplore.render import render_frame, save_animation
 
-    from mapexplore.render import map_rgb, render_frame, save_animation
-    from mapexplore.slam.grid import save_ros_map
-
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = run.path
     plan = env.base_env.plan
     td = env.reset()
     traj, frames, contacts = [td["true_pose"].numpy().copy()], [], 0
@@ -106,8 +101,7 @@ def run_rollout(
                 )
             )
     ternary = td[SLAM_MAP].numpy()
-    Image.fromarray(map_rgb(ternary)[::-1]).save(out_dir / "map.png")
-    save_ros_map(ternary, plan.grid, out_dir / "map")
+    run.save_ternary_map(ternary, plan, out_dir / "map")
     traj = np.array(traj)
     np.savetxt(out_dir / "trajectory.csv", traj, delimiter=",", header="x,y,yaw", comments="")
     if gif and frames:
@@ -126,6 +120,5 @@ def run_rollout(
         "contact_steps": contacts,
         "trajectory_length_m": round(length, 3),
     }
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    log.info("map completeness %.1f%% after %d steps; outputs in %s", 100 * c, steps, out_dir)
+    run.write_summary(summary)
     return summary

@@ -123,7 +123,7 @@ def test_pursuit_turns_on_the_spot_then_drives_within_limits():
 
 
 def _evaluate(tmp_path, *overrides):
-    from mapexplore.evaluation import evaluate_run
+    from mapexplore.jobs.evaluate import evaluate_run
 
     c = cfg("mode=eval", "algo=frontier", "budget.max_steps=1000", "eval.gif=none", *overrides)
     summary = evaluate_run(c, tmp_path)

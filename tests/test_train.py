@@ -400,7 +400,8 @@ def test_training_stops_once_the_last_episodes_all_reach_c(tmp_path):
 def test_checkpoint_of_another_layout_is_refused(tmp_path):
     import shutil
 
-    from mapexplore.train import TrainingError, check_checkpoint
+    from mapexplore.errors import TrainingError
+    from mapexplore.policies import check_checkpoint
 
     state = {"algo": "ddpg", "obs_dim": 87}
     check_checkpoint(state, "ddpg", 87, tmp_path / "c.pt")  # a match passes
@@ -490,16 +491,16 @@ def test_reuse_training_gives_the_rows_of_a_job_that_trained_itself(tmp_path):
     from hydra import compose, initialize_config_dir
 
     from mapexplore.config import register_resolvers
-    from mapexplore.train import find_reusable_run
+    from mapexplore.jobs.train import find_reusable_run
 
     register_resolvers()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         same = compose("config", overrides=["budget=smoke", "eval.plans=[apartment2]"])
-        assert find_reusable_run(same, source) == source
-        assert find_reusable_run(same, source, exclude=source) is None  # not itself
+        assert find_reusable_run(same, source)[0] == source
+        assert find_reusable_run(same, source, exclude=source)[0] is None  # not itself
         for extra in ("seed=1", "reward=oracle"):
             cfg = compose("config", overrides=["budget=smoke", extra])
-            assert find_reusable_run(cfg, source) is None, extra
+            assert find_reusable_run(cfg, source)[0] is None, extra
     missing = run_app(
         "budget=smoke", f"reuse_training={tmp_path / 'nowhere'}", f"hydra.run.dir={tmp_path / 'x'}"
     )
@@ -657,7 +658,7 @@ def test_drqn_policy_carries_its_lstm_state_through_a_test_episode():
     from mapexplore.agents import AGENTS
     from mapexplore.config import register_resolvers
     from mapexplore.envs.factory import build_dataclass, make_env
-    from mapexplore.evaluation import AgentPolicy
+    from mapexplore.policies import AgentSource
 
     register_resolvers()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
@@ -671,7 +672,7 @@ def test_drqn_policy_carries_its_lstm_state_through_a_test_episode():
     agent = agent_cls(obs_dim, probe.action_spec, params, torch.device("cpu"))
     agent.eval_policy.eval()
     # the env and policy every test episode uses (final, periodic and transfer tests)
-    env, policy = AgentPolicy(agent_cls, params, agent, obs_dim, "test").make(cfg, seed=0)
+    env, policy = AgentSource(agent_cls, params, agent, obs_dim, "test").make(cfg, seed=0)
     with torch.no_grad():
         traj = env.rollout(6, policy)
     h, h_next = traj.get("recurrent_state_h"), traj.get(("next", "recurrent_state_h"))

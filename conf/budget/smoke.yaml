@@ -1,8 +1,8 @@
 # A few hundred frames: for tests and CI.
 name: smoke
 frames: 400
-init_random_frames: 100
-frames_per_batch: 48
+init_random_frames: 80
+frames_per_batch: 40
 updates_per_batch: 5
 max_steps: 100          # episode length T for this budget
 eval_every: 200         # frames between periodic evaluations

@@ -26,6 +26,8 @@ from torchrl.envs.transforms import ActionScaling
 from torchrl.modules import OrnsteinUhlenbeckProcessModule, ValueOperator
 from torchrl.objectives import DDPGLoss, SoftUpdate
 
+from mapexplore.agents.replay import uniform_buffer
+
 
 @dataclass(frozen=True)
 class DDPGParams:
@@ -189,6 +191,10 @@ class DDPGAgent:
         env.append_transform(UnitActions(loc=(high + low) / 2, scale=(high - low) / 2))
         return env
 
+    def make_buffer(self, size: int, device: torch.device):
+        """Uniform replay of single transitions."""
+        return uniform_buffer(size, self.params.batch_size, device)
+
     def noise_step(self, frames: int) -> None:
         self.noise.step(frames)
 
@@ -239,3 +245,4 @@ class DDPGAgent:
         self.critic_optim.load_state_dict(state["critic_optim"])
         self.noise.load_state_dict(state["noise"])
         self.ema.load_state_dict(state["ema"])
+        self.actor.eval()  # as after an update: batch norm acts on its running statistics

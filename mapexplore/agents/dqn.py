@@ -19,6 +19,8 @@ from torchrl.envs.transforms import Transform
 from torchrl.modules import MLP, EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, SoftUpdate
 
+from mapexplore.agents.replay import uniform_buffer
+
 
 def action_table(linear_k: float, angular_k: float) -> torch.Tensor:
     """``(6, 2)`` setpoints: linear {0, k_v} x angular {-k_w, 0, k_w}."""
@@ -78,6 +80,10 @@ class QLearner:
 
     def _loss(self, batch) -> torch.Tensor:
         return self.loss(batch)["loss"]
+
+    def make_buffer(self, size: int, device: torch.device):
+        """Uniform replay of single transitions."""
+        return uniform_buffer(size, self.params.batch_size, device)
 
     def noise_step(self, frames: int) -> None:
         self.egreedy.step(frames)

@@ -1,6 +1,6 @@
 """``python -m mapexplore.analysis RUNS... --out DIR [--html]``: run the analysis notebook.
 
-The notebook (``analysis/report.py``, jupytext percent format) is converted to
+The notebook (``mapexplore/analysis/notebook.py``, jupytext percent format) is converted to
 ``report.ipynb``, executed headless top to bottom with ``nbclient`` on the given runs
 directories, and saved into ``--out`` with its tables and figures; ``--html`` also renders
 ``report.html`` (``nbconvert``).
@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-NOTEBOOK = Path(__file__).resolve().parents[2] / "analysis" / "report.py"
+NOTEBOOK = Path(__file__).resolve().parent / "notebook.py"
 
 
 def run_notebook(

@@ -10,16 +10,13 @@ from torchrl.envs import TransformedEnv
 
 from mapexplore.envs.explore import ExploreEnv, SimParams
 from mapexplore.envs.transforms import MappingTransform
+from mapexplore.errors import ConfigError
 from mapexplore.floorplan.importers import load_floorplan
 from mapexplore.floorplan.model import FloorPlan
 from mapexplore.sensors.lidar import LidarParams
 from mapexplore.sensors.odometry import OdometryParams
 from mapexplore.sim.world import ControllerParams, RobotParams, WorldParams
 from mapexplore.slam.mappers import GroundTruthMapper
-
-
-class ConfigError(ValueError):
-    """A configuration value is unusable; the message names the key and what is allowed."""
 
 
 def build_dataclass(cls: type, values: Mapping[str, Any] | None, prefix: str) -> Any:

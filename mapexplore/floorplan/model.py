@@ -21,16 +21,14 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from mapexplore.errors import FloorPlanError
+
 #: Default wall thickness in metres.
 DEFAULT_WALL_THICKNESS = 0.05
 #: Default robot radius used to validate start poses (TurtleBot3 Burger).
 DEFAULT_ROBOT_RADIUS = 0.105
 #: Margin of raster around the walls' bounding box, in metres.
 GRID_MARGIN = 0.5
-
-
-class FloorPlanError(ValueError):
-    """A floor plan file or object is unusable; the message names the file and the problem."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -159,21 +159,23 @@ class World:
         for i in range(n):
             self._add_robot(i)
 
-        # Contacts are tracked by their begin/separate events (once per contact, not per
-        # substep): a robot touched a wall during a step if a contact began in it or one was
-        # still open at its end.
-        def begin(arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-            i = self._robot_of(arbiter)
-            self._open[i] += 1
-            self._touching.add(i)
-
-        def separate(arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-            i = self._robot_of(arbiter)
-            self._open[i] = max(self._open[i] - 1, 0)
-
         self._open = [0] * n
-        self.space.on_collision(ROBOT_COLLISION_TYPE, None, begin=begin, separate=separate)
+        self.space.on_collision(
+            ROBOT_COLLISION_TYPE, None, begin=self._contact_began, separate=self._contact_ended
+        )
         self._native_order()
+
+    # Contacts are tracked by their begin/separate events (once per contact, not per substep):
+    # a robot touched a wall during a step if a contact began in it or one was still open at
+    # its end. Bound methods, not closures, so that a world pickles with its space.
+    def _contact_began(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        i = self._robot_of(arbiter)
+        self._open[i] += 1
+        self._touching.add(i)
+
+    def _contact_ended(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        i = self._robot_of(arbiter)
+        self._open[i] = max(self._open[i] - 1, 0)
 
     def _robot_of(self, arbiter: pymunk.Arbiter) -> int:
         a, b = arbiter.shapes
@@ -269,6 +271,15 @@ class World:
         out[:] = self._native[:, 1:]  # robots keep their own velocities
         out[self._control_rows] = wheels
         pymunk.batch.set_space_bodies(self.space, _WRITE_FIELDS, self._out)
+
+    def __getstate__(self) -> dict:
+        """Pickle without pymunk's raw body pointers and batch buffers (rebuilt on load)."""
+        raw = ("_raw_bodies", "_raw_controls", "_buf", "_out", "_out_arr")
+        return {k: v for k, v in self.__dict__.items() if k not in raw}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._native_order()
 
     def _native_order(self) -> None:
         """Rows of robots and control bodies in pymunk's native body order."""

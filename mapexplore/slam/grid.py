@@ -67,7 +67,7 @@ class GridParams:
 
 
 @numba.njit(cache=True, nogil=True)
-def integrate_scan(
+def integrate_scan(  # noqa: C901 - a numba kernel: one loop over beams and cells
     logodds: np.ndarray,
     stamp: np.ndarray,
     scan_id: int,

@@ -41,6 +41,11 @@ def sweep_subdir(study: str | None, num: int, override_dirname: str) -> str:
 
 
 def register_resolvers() -> None:
+    """Register the resolvers above and the config schema (:mod:`mapexplore.config.schema`);
+    call before composing a config."""
+    from mapexplore.config.schema import register
+
+    register()
     OmegaConf.register_new_resolver("novelty_k", novelty_k, replace=True)
     OmegaConf.register_new_resolver("sweep_dir", sweep_dir, replace=True, use_cache=True)
     OmegaConf.register_new_resolver("sweep_subdir", sweep_subdir, replace=True)

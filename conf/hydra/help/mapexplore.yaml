@@ -1,0 +1,27 @@
+# python -m mapexplore --help
+app_name: mapexplore
+header: |
+  mapexplore: a lidar robot learns, by reinforcement learning, to explore and map indoor
+  floor plans (pymunk physics, TorchRL, Hydra).
+
+  python -m mapexplore [KEY=VALUE ...] [+experiment=STUDY -m]
+footer: |
+  Examples:
+    python -m mapexplore budget=smoke                         # a training pipeline check, seconds
+    python -m mapexplore reward=oracle env.floorplan=apartment
+    python -m mapexplore mode=eval checkpoint=runs/DATE/TIME/best.pt eval.starts=all
+    python -m mapexplore +experiment=reward_comparison -m     # a whole study as a sweep
+
+  A killed run goes on with resume=true and the same hydra.run.dir=DIR.
+  Every key, its type, default and range: mapexplore/config/schema.py.
+  Show the composed config of a command with dry_run=true; Hydra's own help: --hydra-help.
+template: |
+  ${hydra.help.header}
+  Modes (mode=):
+    train    train algo= on env.floorplan for budget=, then test it (default)
+    eval     test checkpoint=PATH, or algo=frontier, on env.floorplan / eval.plans
+    rollout  drive a scripted wall-avoider through the plan: map, trajectory, GIF
+
+  Groups (GROUP=OPTION):
+  $APP_CONFIG_GROUPS
+  ${hydra.help.footer}
