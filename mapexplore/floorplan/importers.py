@@ -122,7 +122,7 @@ def _from_ros(
     try:
         with Image.open(image_path) as im:
             pixels = np.asarray(im.convert("L"), dtype=np.float64)
-    except (OSError, UnidentifiedImageError) as exc:
+    except (OSError, UnidentifiedImageError, ValueError, SyntaxError) as exc:  # bad headers
         raise FloorPlanError(f"{src}: cannot read map image {image_path} ({exc})") from exc
     occ = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
     free = occ < free_t  # occupied (> occupied_thresh) and unknown pixels are both solid

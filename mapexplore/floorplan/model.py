@@ -314,5 +314,7 @@ def parse_starts(raw: object, source: str) -> tuple[Start, ...]:
             or not all(isinstance(v, int | float) for v in pose)
         ):
             raise FloorPlanError(f"{source}: start {key!r} must be [x, y, yaw] in metres/radians")
+        if not all(math.isfinite(v) for v in pose):
+            raise FloorPlanError(f"{source}: start {key!r} must be finite numbers, got {pose}")
         out.append(Start(str(key), float(pose[0]), float(pose[1]), float(pose[2])))
     return tuple(out)

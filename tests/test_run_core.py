@@ -1,0 +1,293 @@
+"""The run core: resume and rerun never lose or mix data; bad values are one clear line."""
+
+from __future__ import annotations
+
+import ast
+import csv
+import errno
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, run_app, write_pgm, write_plan
+
+SMOKE = ("mode=train", "budget=smoke", "device=cpu", "threads=1")
+
+
+def _rows(out: Path) -> list[dict]:
+    with open(out / "episodes.csv") as f:
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(f)]
+
+
+def _app(out: Path, *args: str):
+    return run_app(*SMOKE, f"hydra.run.dir={out}", *args, timeout=600)
+
+
+def _ok(proc) -> None:
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+def _refused(proc, *phrases: str) -> str:
+    text = proc.stderr + proc.stdout
+    assert proc.returncode == 2, text[-3000:]
+    assert "Traceback" not in text, text[-3000:]
+    for phrase in phrases:
+        assert phrase in text, (phrase, text[-2000:])
+    return text
+
+
+def _kill_after_checkpoint(out: Path, *args: str) -> None:
+    cmd = [sys.executable, "-m", "mapexplore", *SMOKE, f"hydra.run.dir={out}", *args]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not (out / "latest.pt").is_file():
+        time.sleep(0.1)
+    time.sleep(1.0)  # past the checkpoint: rows and scalars the resume must roll back
+    proc.kill()
+    proc.wait()
+    assert (out / "latest.pt").is_file() and not (out / "summary.json").is_file()
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    """An uninterrupted run of the budget the kill tests use."""
+    out = tmp_path_factory.mktemp("whole") / "run"
+    _ok(_app(out, *LONG))
+    return out
+
+
+LONG = ("budget.frames=1200", "budget.eval_every=200", "resume=true")
+
+
+def test_a_run_killed_mid_episode_resumes_to_the_rows_of_a_run_never_killed(tmp_path, whole):
+    """The checkpoint holds the env, its robots mid-episode and every RNG: the resumed run
+    writes exactly the rows, summary counts and scalars of the uninterrupted one."""
+    out = tmp_path / "run"
+    _kill_after_checkpoint(out, *LONG)
+    done = _app(out, *LONG)
+    _ok(done)
+    assert "resumed" in done.stderr + done.stdout
+    assert _rows(out) == _rows(whole)
+    mine, theirs = (json.loads((d / "summary.json").read_text()) for d in (out, whole))
+    assert mine["train_episodes"] == theirs["train_episodes"] > 0
+    assert mine["final_losses"] and mine["final_losses"] == theirs["final_losses"]
+    for path in (whole / "logs").glob("**/scalars/**/*.csv"):
+        steps = [line.split(",")[0] for line in (out / path.relative_to(whole)).read_text().split()]
+        assert steps == [line.split(",")[0] for line in path.read_text().split()], path.name
+        assert len(steps) == len(set(steps)), path.name  # no step twice
+
+
+def test_a_sweep_job_killed_after_its_first_checkpoint_ends_with_its_episodes(tmp_path, whole):
+    sweep = tmp_path / "sweep"
+    args = ("+experiment=smoke", *LONG, "hydra.sweeper.params={method: ddpg_curiosity}")
+    cmd = [sys.executable, "-m", "mapexplore", *args, f"hydra.sweep.dir={sweep}", "-m"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list(sweep.glob("*/latest.pt")):
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.kill()
+    proc.wait()
+    rerun = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    with open(sweep / "sweep_index.csv") as f:
+        index = list(csv.DictReader(f))
+    uninterrupted = json.loads((whole / "summary.json").read_text())["train_episodes"]
+    assert [r["status"] for r in index] == ["completed"]
+    assert int(index[0]["train_episodes"]) == uninterrupted > 0
+
+
+def test_resume_without_a_checkpoint_says_so_and_starts_clean(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "episodes.csv").write_text("phase,episode\ntrain,0\ntrain,1\n")  # killed early
+    done = _app(out, "resume=true")
+    _ok(done)
+    assert "no checkpoint" in done.stderr + done.stdout
+    fresh = tmp_path / "fresh"
+    _ok(_app(fresh))
+    assert _rows(out) == _rows(fresh)
+
+
+def test_a_directory_holding_a_run_is_refused_without_resume(tmp_path):
+    out = tmp_path / "run"
+    _ok(_app(out, "seed=3"))
+    rows = _rows(out)
+    _refused(_app(out, "seed=3"), "already holds a finished run", "resume=true")
+    _refused(_app(out, "seed=7", "resume=true"), "another config", "seed: 7 here, 3 there")
+    _refused(_app(out, "seed=3", "reward=oracle", "resume=true"), "another config", "reward.")
+    assert _rows(out) == rows  # nothing was written by the refused runs
+    again = _app(out, "seed=3", "resume=true")
+    _ok(again)
+    assert "already finished" in again.stderr + again.stdout and _rows(out) == rows
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "directory", "no_replay", "weights"])
+def test_a_damaged_checkpoint_is_one_clear_message(tmp_path, damage):
+    out = tmp_path / "run"
+    _ok(_app(out))
+    (out / "summary.json").unlink()  # an unfinished run, to resume
+    ckpt = out / "latest.pt"
+    if damage == "truncated":
+        ckpt.write_bytes(ckpt.read_bytes()[:1000])
+    elif damage == "empty":
+        ckpt.write_bytes(b"")
+    elif damage == "directory":
+        ckpt.unlink()
+        ckpt.mkdir()
+    elif damage == "no_replay":
+        for folder in out.glob("replay-*"):
+            import shutil
+
+            shutil.rmtree(folder)
+    else:
+        import shutil
+
+        shutil.copy(out / "best.pt", ckpt)
+    phrase = {"no_replay": "replay buffer", "weights": "weights only"}.get(damage, "damaged")
+    _refused(_app(out, "resume=true"), str(ckpt), phrase)
+
+
+def test_a_full_disk_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    import torch
+
+    from mapexplore.errors import RunDirError
+    from mapexplore.run.recorder import RunDir
+
+    run = RunDir(tmp_path)
+    run.save_checkpoint("latest.pt", {"agent": {"w": 1}})
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", full)
+    with pytest.raises(RunDirError, match=r"the disk is full.*last good checkpoint is kept"):
+        run.save_checkpoint("latest.pt", {"agent": {"w": 2}})
+    monkeypatch.undo()
+    assert run.load_checkpoint()["agent"] == {"w": 1}
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize(
+    ("override", "phrase"),
+    [
+        ("budget.frames=-5", "budget.frames=-5: must be at least 1"),
+        ("budget.frames=0", "budget.frames=0: must be at least 1"),
+        ("train.num_envs=0", "train.num_envs=0: must be at least 1"),
+        ("budget.frames_per_batch=0", "budget.frames_per_batch=0: must be at least 1"),
+        ("episode.max_steps=0", "episode.max_steps=0: must be at least 1"),
+        ("features.lidar_beams=0", "features.lidar_beams=0: must be at least 1"),
+        ("seed=abc", "seed=abc"),
+        ("mode=fly", "mode='fly': must be one of train, eval, rollout"),
+        ("budget.framez=3", "budget.framez"),
+    ],
+)
+def test_bad_values_are_one_line_naming_the_key(tmp_path, override, phrase):
+    out = tmp_path / "run"
+    text = _refused(_app(out, override), phrase)
+    assert len([ln for ln in text.splitlines() if "error" in ln.lower()]) == 1, text
+    assert not out.exists()  # no empty run folder left behind
+
+
+def test_an_old_plus_override_of_a_schema_key_still_works(tmp_path):
+    proc = run_app(*SMOKE, "+budget.stop_after_successes=2", "dry_run=true",
+                   f"hydra.run.dir={tmp_path / 'r'}")  # fmt: skip
+    _ok(proc)
+    assert "stop_after_successes: 2" in proc.stdout
+
+
+def test_bad_plan_files_are_one_line(tmp_path):
+    from mapexplore.errors import FloorPlanError
+    from mapexplore.floorplan import load_floorplan
+
+    walls = [[0, 0, 4, 0], [4, 0, 4, 4], [4, 4, 0, 4], [0, 4, 0, 0]]
+    for yaw in (float("inf"), float("nan")):
+        plan = write_plan(tmp_path / "p.yaml", {"name": "p", "walls": walls,
+                                                "starts": {"a": [2.0, 2.0, yaw]}})  # fmt: skip
+        with pytest.raises(FloorPlanError, match="must be finite numbers"):
+            load_floorplan(str(plan))
+    import numpy as np
+
+    pgm = write_pgm(tmp_path / "m.pgm", np.full((20, 20), 254))
+    pgm.write_bytes(b"P9\nnot a header\n" + pgm.read_bytes()[20:])
+    (tmp_path / "m.yaml").write_text(
+        "image: m.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    with pytest.raises(FloorPlanError, match="cannot read map image"):
+        load_floorplan(str(tmp_path / "m.yaml"))
+
+
+def test_eval_of_a_checkpoint_under_another_algo_is_refused(tmp_path):
+    trained = tmp_path / "dqn"
+    _ok(_app(trained, "algo=dqn"))
+    proc = run_app("mode=eval", "budget=smoke", f"checkpoint={trained / 'latest.pt'}",
+                   "algo=ddpg", f"hydra.run.dir={tmp_path / 'e'}")  # fmt: skip
+    _refused(proc, "is a 'dqn' agent but algo=ddpg was given")
+
+
+def test_help_describes_the_app():
+    proc = run_app("--help")
+    _ok(proc)
+    for phrase in ("Modes (mode=)", "rollout", "+experiment=", "resume=true"):
+        assert phrase in proc.stdout, phrase
+
+
+def test_identity_ignores_options_at_their_neutral_value():
+    """A config recorded before an option existed (no key) has the identity of today's
+    config with the option at its neutral value, so older runs still match."""
+    from mapexplore.run.identity import differing_keys, training_identity
+
+    today = {"seed": 0, "budget": {"frames": 10, "stop_after_successes": None},
+             "features": {"local_map_size": 0, "local_map_stride": 2}, "mode": "train"}  # fmt: skip
+    older = {"seed": 0, "budget": {"frames": 10}, "features": {}, "eval": {"gif": "all"}}
+    assert training_identity(today) == training_identity(older)
+    other = {**older, "budget": {"frames": 10, "stop_after_successes": 10}}
+    keys = differing_keys(training_identity(today), training_identity(other))
+    assert keys == ["budget.stop_after_successes"]
+
+
+def _functions():
+    for path in sorted((ROOT / "mapexplore").rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                numba = any("njit" in ast.unparse(d) for d in node.decorator_list)
+                yield path, node, numba
+
+
+def test_no_function_is_longer_than_80_lines():
+    long = [
+        f"{p.relative_to(ROOT)}:{n.lineno} {n.name} ({n.end_lineno - n.lineno + 1} lines)"
+        for p, n, numba in _functions()
+        if not numba and n.end_lineno - n.lineno + 1 > 80
+    ]
+    assert not long, long
+
+
+def test_no_import_cycle():
+    modules = {}
+    for path in (ROOT / "mapexplore").rglob("*.py"):
+        name = ".".join(path.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("mapexplore"):
+                deps.add(node.module)
+        modules[name] = deps
+    state: dict[str, int] = {}
+
+    def visit(m: str, stack: list[str]) -> None:
+        state[m] = 1
+        for d in modules.get(m, ()):
+            if d in modules and state.get(d) == 1:
+                raise AssertionError(" -> ".join([*stack[stack.index(d) :], d]))
+            if d in modules and not state.get(d):
+                visit(d, [*stack, d])
+        state[m] = 2
+
+    for m in modules:
+        if not state.get(m):
+            visit(m, [m])
