@@ -82,7 +82,7 @@ def test_bad_mode_is_a_clear_error(tmp_path):
         text=True,
     )
     assert proc.returncode == 2
-    assert "mode must be rollout, train or eval" in proc.stderr + proc.stdout
+    assert "mode='fly': must be one of train, eval, rollout" in proc.stderr + proc.stdout
 
 
 def test_nan_loss_stops_with_a_message_and_a_checkpoint(tmp_path):
@@ -154,7 +154,7 @@ def test_wandb_logger_runs_offline(tmp_path, monkeypatch):
 
 def test_config_typos_are_rejected(tmp_path):
     for override, message in (
-        ("budget.frams=10", "Key 'frams' is not in struct"),
+        ("budget.frams=10", "Key 'frams' not in 'BudgetConfig'"),
         ("+algo.hiden=5", "unknown key algo.hiden; allowed keys: hidden"),
     ):
         proc = subprocess.run(
@@ -393,7 +393,7 @@ def test_training_stops_once_the_last_episodes_all_reach_c(tmp_path):
         "+budget.stop_after_successes=0",
     )
     assert bad.returncode != 0
-    assert "budget.stop_after_successes must be a positive number" in bad.stderr + bad.stdout
+    assert "budget.stop_after_successes=0: must be at least 1" in bad.stderr + bad.stdout
     assert "Traceback" not in bad.stderr
 
 
@@ -427,8 +427,9 @@ def test_checkpoint_of_another_layout_is_refused(tmp_path):
         capture_output=True,
         text=True,
     )
-    assert proc.returncode == 2
-    assert "is a 'ddpg' checkpoint; this run's algorithm is 'dqn'" in proc.stderr + proc.stdout
+    assert proc.returncode == 2  # the run there was trained with another algo
+    assert "another config" in proc.stderr + proc.stdout
+    assert "algo.name: 'dqn' here, 'ddpg' there" in proc.stderr + proc.stdout
     assert "Traceback" not in proc.stderr
 
 
