@@ -17,10 +17,9 @@ log = logging.getLogger("mapexplore")
 
 register_resolvers()
 
-#: The configs: ``mapexplore/conf`` in an installed wheel, the repository's ``conf/`` in a
-#: source checkout.
-_PACKAGED = Path(__file__).resolve().parent / "conf"
-CONFIG_PATH = str(_PACKAGED if _PACKAGED.is_dir() else Path(__file__).resolve().parents[1] / "conf")
+#: The configs: ``mapexplore/conf``, in a checkout a link to the repository's ``conf/``, in an
+#: installed wheel a copy of it.
+CONFIG_PATH = str(Path(__file__).resolve().parent / "conf")
 
 
 def run_job(cfg: DictConfig, out_dir: Path, asked_algo: str | None = None) -> dict:

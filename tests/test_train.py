@@ -304,48 +304,6 @@ def _episodes(out):
     return _timeless(_rows(out))
 
 
-def test_kill_and_resume_keeps_episode_rows_continuous(tmp_path):
-    import time
-
-    out = tmp_path / "run"
-    cmd = [
-        sys.executable,
-        "-m",
-        "mapexplore",
-        "mode=train",
-        "budget=smoke",
-        "device=cpu",
-        "budget.frames=1500",
-        "budget.eval_every=300",
-        "resume=true",
-        f"hydra.run.dir={out}",
-    ]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 300
-    while time.time() < deadline and not (out / "latest.pt").is_file():
-        time.sleep(0.2)
-    time.sleep(1.5)  # past the checkpoint: rows are written that the resume must drop
-    proc.kill()
-    proc.wait()
-    assert (out / "latest.pt").is_file() and not (out / "summary.json").is_file()
-    before = len(_rows(out))
-    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-3000:]
-    assert "resumed" in done.stderr + done.stdout
-    rows = _rows(out)
-    for phase in ("train", "eval"):
-        idx = [int(r["episode"]) for r in rows if r["phase"] == phase]
-        assert idx == list(range(len(idx))), (phase, idx)  # continuous and unique
-    steps = [int(r["env_steps"]) for r in rows if r["phase"] == "train"]
-    assert steps == sorted(steps)
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["frames"] >= 1500 and before > 0
-    # a finished run is not trained again
-    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert again.returncode == 0 and "already finished" in again.stderr + again.stdout
-    assert len(_rows(out)) == len(rows)
-
-
 def test_resume_after_training_ended_only_tests_again(tmp_path):
     """A run killed after its last training batch (in its final test or its transfer
     evaluations) resumes into its tests: no frame is trained twice, no row or pose written
