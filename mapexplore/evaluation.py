@@ -18,6 +18,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from mapexplore.errors import ConfigError
+from mapexplore.protocols import StoppingPolicy
 
 #: ``end_reason`` values: the map reached C; the step limit; the explorer found no
 #: reachable frontier left (frontier explorer only).
@@ -30,11 +31,11 @@ def run_episode(env, policy, max_steps: int):
     """One episode of ``policy`` in a single-robot ``env``; returns ``(trajectory, reason)``.
 
     ``reason`` is ``None`` when the env ended the episode (success or truncation, read from
-    the episode record) or ``"no_frontier"`` when a policy that can give up (the frontier
-    explorer, whose ``finished`` flag says so) gave up; its last step is then marked done so
+    the episode record) or ``"no_frontier"`` when a :class:`StoppingPolicy` (the frontier
+    explorer) gave up; its last step is then marked done so
     it gets a row.
     """
-    if not hasattr(policy, "finished"):
+    if not isinstance(policy, StoppingPolicy):
         return env.rollout(max_steps + 1, policy, break_when_any_done=True), None
     policy.reset()
     td, steps = env.reset(), []
@@ -124,7 +125,7 @@ def evaluate(
 
     result = Evaluation(env.base_env.plan, eval_set, tag, files=keep != "none")
     max_steps = int(find_transform(env, StepCounter).max_steps)
-    if hasattr(policy, "eval"):
+    if isinstance(policy, torch.nn.Module):
         policy.eval()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):

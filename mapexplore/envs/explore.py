@@ -5,8 +5,9 @@ outputs (:class:`mapexplore.envs.transforms.MappingTransform`), so that a SLAM t
 estimates the pose can replace the ground-truth mapper without touching the env.
 
 It is natively batched: ``num_envs=None`` gives ``batch_size=[]`` (one robot), an integer
-``N`` gives ``batch_size=[N]`` with one pymunk space per robot and one numba lidar call for
-all of them. Partial resets through ``"_reset"`` reset only the flagged robots.
+``N`` gives ``batch_size=[N]`` with one pymunk space for the whole batch (robots do not
+collide with one another) and one numba lidar call for all of them. Partial resets through
+``"_reset"`` reset only the flagged robots.
 """
 
 from __future__ import annotations

@@ -83,6 +83,7 @@ def make_env(
     from omegaconf import DictConfig, OmegaConf
     from torchrl.envs import CatTensors, Compose, StepCounter
 
+    from mapexplore.envs import episode as E
     from mapexplore.envs import features as F
 
     def plain(node):
@@ -125,13 +126,13 @@ def make_env(
         "steps_remaining": lambda: F.StepsRemaining(max_steps),
     }
     env.append_transform(StepCounter(max_steps=max_steps))
-    env.append_transform(F.MapCompletion(threshold, float(ep.get("l_min", 0.2))))
+    env.append_transform(E.MapCompletion(threshold, float(ep.get("l_min", 0.2))))
     feats = [makers[p]() for p in parts]
     env.append_transform(
         Compose(*feats, CatTensors([f.out_key for f in feats], "observation", del_keys=False))
     )
     env.append_transform(reward)
-    env.append_transform(F.EpisodeMetrics(list(reward.terms)))
+    env.append_transform(E.EpisodeMetrics(list(reward.terms)))
     return env
 
 

@@ -99,8 +99,10 @@ class MappingTransform(Transform):
     # ------------------------------------------------------------------ helpers
     @property
     def _env(self):
+        from mapexplore.envs.explore import ExploreEnv
+
         env = self.parent
-        while env is not None and not hasattr(env, "plan"):
+        while env is not None and not isinstance(env, ExploreEnv):
             env = getattr(env, "base_env", None)
         if env is None:
             raise RuntimeError("MappingTransform must be attached to an ExploreEnv")

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
+from torchrl.envs import TransformedEnv
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -131,7 +132,7 @@ def load_snapshot(blob: bytes):
     """What :func:`dump_snapshot` pickled, every env in it relinked (:func:`relink`)."""
     obj = _Unpickler(io.BytesIO(blob)).load()
     for item in obj if isinstance(obj, tuple) else (obj,):
-        if hasattr(item, "transform"):
+        if isinstance(item, TransformedEnv):
             relink(item)
     return obj
 

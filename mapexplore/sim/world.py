@@ -1,5 +1,6 @@
-"""The physical world: a pymunk space per robot, walls as static polygons, a differential-drive
-robot as a dynamic circle whose wheel speeds track a (v, ω) setpoint through a PID loop.
+"""The physical world: one pymunk space for a batch of robots (which never touch one
+another), walls as static polygons, each robot a differential-drive dynamic circle whose
+wheel speeds track a (v, ω) setpoint through a PID loop.
 
 The RL action is a setpoint, as in the thesis's control loop (§4.1): the policy says how fast
 to go and turn; the low-level controller, limited in acceleration, decides what the wheels do
