@@ -163,9 +163,14 @@ def main() -> None:
     try:
         _app()
     except (HydraException, OmegaConfBaseException) as exc:
-        cause = exc.__cause__ if exc.__cause__ is not None else None
+        from omegaconf.errors import InterpolationResolutionError
+
+        cause = exc.__cause__
         detail = f": {str(cause).splitlines()[0]}" if cause is not None else ""
-        print(f"config error: {str(exc).splitlines()[0]}{detail}", file=sys.stderr)
+        what = (
+            "the config does not resolve: " if isinstance(exc, InterpolationResolutionError) else ""
+        )
+        print(f"config error: {what}{str(exc).splitlines()[0]}{detail}", file=sys.stderr)
         sys.exit(2)
     if sweeps.FAILED:
         sys.exit(1)

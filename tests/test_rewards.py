@@ -189,8 +189,10 @@ def test_observation_parts_are_one_override():
 def test_bad_configs_name_the_key():
     with pytest.raises(ConfigError, match=r"reward: reward\.terms\.curiosity\.k must be > 0"):
         make_env(cfg("reward=curiosity", "reward.terms.curiosity.k=-1"))
-    with pytest.raises(ConfigError, match=r"completeness_threshold must be in \(0, 1\]"):
-        make_env(cfg("episode.completeness_threshold=1.5"))
+    from mapexplore.config.schema import validate
+
+    with pytest.raises(ConfigError, match=r"completeness_threshold=1.5: must be in \(0.0, 1.0\]"):
+        validate(cfg("episode.completeness_threshold=1.5"))
     with pytest.raises(ConfigError, match="unknown part 'sonar'; allowed: lidar, pose"):
         make_env(cfg("features.parts=[lidar,sonar]"))
     with pytest.raises(ConfigError, match=r"reward: .*NoSuchTerm"):

@@ -586,7 +586,7 @@ def test_main_command_learns_to_leave_the_maze_start_room(tmp_path):
 @pytest.mark.parametrize("algo", ["drqn", "dqn"])
 def test_epsilon_anneals_within_the_budget(algo):
     from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf, open_dict
+    from omegaconf import OmegaConf
 
     from mapexplore.agents import AGENTS
     from mapexplore.config import register_resolvers
@@ -602,10 +602,10 @@ def test_epsilon_anneals_within_the_budget(algo):
         params = build_dataclass(params_cls, values, "algo")
         # epsilon reaches its floor by half of the budget's frames at most
         assert 0 < params.eps_annealing_steps <= cfg.budget.frames / 2, budget
-    # a budget of one's own without the key keeps the 100k schedule instead of failing
-    with open_dict(cfg):
-        del cfg.budget["exploration_frames"]
-    assert cfg.algo.eps_annealing_steps == 100_000
+    # a budget file of one's own without the key keeps the schema's 100k schedule
+    from mapexplore.config.schema import BudgetConfig
+
+    assert BudgetConfig().exploration_frames == 100_000
 
 
 def test_drqn_policy_carries_its_lstm_state_through_a_test_episode():

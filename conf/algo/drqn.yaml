@@ -3,4 +3,4 @@
 defaults:
   - drqn_schema
   - _self_
-eps_annealing_steps: ${oc.select:budget.exploration_frames,100000}  # half of budget=short; 100k at budget=thesis
+eps_annealing_steps: ${budget.exploration_frames}  # half of budget=short; 100k at budget=thesis

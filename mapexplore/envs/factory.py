@@ -78,62 +78,74 @@ def make_env(
     ``features``): simulator → mapping → episode rules → features → ``observation`` →
     reward. Training and evaluation use the same env; exploration noise lives in the policy.
     """
-    from hydra.errors import InstantiationException
     from hydra.utils import instantiate
-    from omegaconf import DictConfig, OmegaConf
-    from torchrl.envs import CatTensors, Compose, StepCounter
+    from omegaconf import OmegaConf
+    from torchrl.envs import StepCounter
 
     from mapexplore.envs import episode as E
+
+    env_cfg = OmegaConf.to_container(cfg["env"], resolve=True)
+    ep, feat = cfg["episode"], cfg["features"]
+    sim = make_sim_params(env_cfg)
+    reward = _make_reward(cfg["reward"])
+    env = make_base_env(
+        env_cfg["floorplan"],
+        num_envs=num_envs if num_envs is not None else env_cfg["num_envs"],
+        sim=sim,
+        mapper=instantiate(cfg["slam"]),
+        start=env_cfg["start"],
+        seed=seed,
+        emit_map=emit_map,
+        local_map_size=int(feat.local_map_size),
+        local_map_stride=int(feat.local_map_stride),
+    )
+    max_steps = int(ep.max_steps)
+    env.append_transform(StepCounter(max_steps=max_steps))
+    env.append_transform(E.MapCompletion(float(ep.completeness_threshold), float(ep.l_min)))
+    env.append_transform(_features(cfg, sim, env.base_env.plan))
+    env.append_transform(reward)
+    env.append_transform(E.EpisodeMetrics(list(reward.terms)))
+    return env
+
+
+def _make_reward(spec):
+    """The ``reward`` group's :class:`~mapexplore.rewards.Reward`; a bad term is a
+    :class:`ConfigError` naming the error Hydra wraps."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate
+
+    try:
+        return instantiate(spec)
+    except Exception as exc:
+        cause = exc
+        while isinstance(cause, InstantiationException) and cause.__cause__ is not None:
+            cause = cause.__cause__
+        raise ConfigError(f"reward: {cause}") from exc
+
+
+def _features(cfg, sim: SimParams, plan: FloorPlan):
+    """The ``features.parts`` transforms and their concatenation into ``observation``."""
+    from torchrl.envs import CatTensors, Compose
+
     from mapexplore.envs import features as F
 
-    def plain(node):
-        return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
-
-    env_cfg, ep, feat = plain(cfg["env"]), plain(cfg["episode"]), plain(cfg["features"])
-    parts = list(feat.get("parts", OBSERVATION_PARTS))
+    feat, ep = cfg["features"], cfg["episode"]
+    parts = [str(p) for p in feat.parts]
     unknown = [p for p in parts if p not in OBSERVATION_PARTS]
     if unknown:
         raise ConfigError(
             f"features.parts: unknown part {unknown[0]!r}; allowed: {', '.join(OBSERVATION_PARTS)}"
         )
-    threshold = float(ep.get("completeness_threshold", 0.93))
-    if not 0 < threshold <= 1:
-        raise ConfigError(f"episode.completeness_threshold must be in (0, 1], got {threshold}")
-    sim = make_sim_params(env_cfg)
-    try:
-        reward = instantiate(cfg["reward"])
-    except Exception as exc:  # Hydra wraps the real error; show the one it wraps
-        cause = exc
-        while isinstance(cause, InstantiationException) and cause.__cause__ is not None:
-            cause = cause.__cause__
-        raise ConfigError(f"reward: {cause}") from exc
-    env = make_base_env(
-        env_cfg["floorplan"],
-        num_envs=num_envs if num_envs is not None else env_cfg.get("num_envs"),
-        sim=sim,
-        mapper=instantiate(cfg["slam"]),
-        start=env_cfg.get("start", "all"),
-        seed=seed,
-        emit_map=emit_map,
-    )
-    plan = env.base_env.plan
-    max_steps = int(ep.get("max_steps", 1000))
+    threshold, max_steps = float(ep.completeness_threshold), int(ep.max_steps)
     makers = {
-        "lidar": lambda: F.LidarDownsample(int(feat.get("lidar_beams", 80)), sim.lidar.max_range),
+        "lidar": lambda: F.LidarDownsample(int(feat.lidar_beams), sim.lidar.max_range),
         "pose": lambda: F.PoseFeature(plan),
         "prev_action": lambda: F.PreviousAction(sim.robot.action_low, sim.robot.action_high),
         "completeness_remaining": lambda: F.CompletenessRemaining(threshold),
         "steps_remaining": lambda: F.StepsRemaining(max_steps),
     }
-    env.append_transform(StepCounter(max_steps=max_steps))
-    env.append_transform(E.MapCompletion(threshold, float(ep.get("l_min", 0.2))))
     feats = [makers[p]() for p in parts]
-    env.append_transform(
-        Compose(*feats, CatTensors([f.out_key for f in feats], "observation", del_keys=False))
-    )
-    env.append_transform(reward)
-    env.append_transform(E.EpisodeMetrics(list(reward.terms)))
-    return env
+    return Compose(*feats, CatTensors([f.out_key for f in feats], "observation", del_keys=False))
 
 
 def make_envs(cfg: Mapping[str, Any], *, seed: int = 0) -> tuple[TransformedEnv, TransformedEnv]:

@@ -68,7 +68,8 @@ def differing_keys(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
 
 def describe_difference(mine: Mapping[str, Any], theirs: Mapping[str, Any], limit: int = 4) -> str:
     """``reward.terms.x: 1 here, 2 there; ...`` for the first ``limit`` differing keys."""
-    keys = differing_keys(mine, theirs)
+    both = set(mine) & set(theirs)  # values that differ before keys only one side has
+    keys = sorted(differing_keys(mine, theirs), key=lambda k: (k not in both, k))
     parts = [
         f"{k}: {mine.get(k, '<unset>')!r} here, {theirs.get(k, '<unset>')!r} there"
         for k in keys[:limit]
