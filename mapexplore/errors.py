@@ -28,4 +28,10 @@ class RunDirError(MapexploreError):
     """A run directory holds another run, or cannot be written (a full disk)."""
 
 
-USER_ERRORS = (MapexploreError,)
+class NoRunsError(MapexploreError, FileNotFoundError):
+    """An analysis path holds no run (no ``episodes.csv`` anywhere below it)."""
+
+
+class RepeatError(MapexploreError):
+    """A recorded run that cannot be repeated and compared, or a job that failed before its
+    episodes (``python -m mapexplore.repeat``)."""

@@ -31,16 +31,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from mapexplore.errors import RepeatError
 from mapexplore.host import commit, describe
 
 #: environment variables that cap the vector instructions of torch's, MKL's and oneDNN's kernels
 KERNEL_ENV = ("ATEN_CPU_CAPABILITY", "MKL_ENABLE_INSTRUCTIONS", "ONEDNN_MAX_CPU_ISA")
 #: columns that differ between two runs of one seed on any machine
 UNCOMPARED = ("wall_time_s",)
-
-
-class RepeatError(Exception):
-    """A record that cannot be compared, or a job that failed before its episodes."""
 
 
 def train_rows(path: Path) -> list[dict[str, str]]:

@@ -5,8 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -128,9 +126,8 @@ def _evaluate(tmp_path, *overrides):
     from mapexplore.jobs.evaluate import evaluate_run
 
     c = cfg("mode=eval", "algo=frontier", "budget.max_steps=1000", "eval.gif=none", *overrides)
-    out = Path(tempfile.mkdtemp(dir=tmp_path))  # a run directory of its own for each call
-    summary = evaluate_run(c, out)
-    with open(out / "episodes.csv") as f:
+    summary = evaluate_run(c, tmp_path)
+    with open(tmp_path / "episodes.csv") as f:
         return summary, list(csv.DictReader(f))
 
 

@@ -82,8 +82,7 @@ def test_a_run_killed_mid_episode_resumes_to_the_rows_of_a_run_never_killed(tmp_
 
 def test_a_sweep_job_killed_after_its_first_checkpoint_ends_with_its_episodes(tmp_path, whole):
     sweep = tmp_path / "sweep"
-    args = ("+experiment=smoke", *LONG, "hydra.sweeper.params={method: ddpg_curiosity}")
-    cmd = [sys.executable, "-m", "mapexplore", *args, f"hydra.sweep.dir={sweep}", "-m"]
+    cmd = [sys.executable, "-m", "mapexplore", *SMOKE, *LONG, f"hydra.sweep.dir={sweep}", "-m"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
     while time.time() < deadline and not list(sweep.glob("*/latest.pt")):
@@ -291,3 +290,61 @@ def test_no_import_cycle():
     for m in modules:
         if not state.get(m):
             visit(m, [m])
+
+
+def test_reuse_finds_a_run_recorded_before_the_schema_or_names_the_key(tmp_path):
+    """A run tree written before a config option existed is still found by
+    ``reuse_training``; a run of another config is not, and the nearest one's differing key
+    is named."""
+    import torch
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from mapexplore.__main__ import CONFIG_PATH
+    from mapexplore.config import register_resolvers
+    from mapexplore.jobs.train import find_reusable_run
+
+    register_resolvers()
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+        cfg = compose("config", overrides=["budget=smoke"])
+    old = OmegaConf.to_container(cfg, resolve=True)
+    del old["budget"]["stop_after_successes"]  # as recorded before the key existed
+    run = tmp_path / "tree" / "old"
+    run.mkdir(parents=True)
+    torch.save({"agent": {}, "config": old}, run / "latest.pt")
+    (run / "summary.json").write_text("{}")
+    assert find_reusable_run(cfg, tmp_path / "tree")[0] == run
+    old["seed"] = 5
+    torch.save({"agent": {}, "config": old}, run / "latest.pt")
+    found, nearest = find_reusable_run(cfg, tmp_path / "tree")
+    assert found is None and "seed: 0 here, 5 there" in nearest
+
+
+def test_yaml_files_only_choose_and_override():
+    """One home per parameter: no algo or env YAML restates a schema default."""
+    import yaml
+
+    from mapexplore.config.schema import ALGO_SCHEMAS, EnvConfig
+
+    for path in sorted((ROOT / "conf" / "algo").glob("*.yaml")):
+        data = yaml.safe_load(path.read_text()) or {}
+        schema = ALGO_SCHEMAS.get(path.stem)
+        if schema is None:  # a variant of another agent (ddpg_thesis)
+            continue
+        defaults = schema()
+        same = [k for k, v in data.items() if k != "defaults" and getattr(defaults, k) == v]
+        assert not same, (path.name, same)
+    env = yaml.safe_load((ROOT / "conf" / "env" / "default.yaml").read_text()) or {}
+    assert not [k for k, v in env.items() if getattr(EnvConfig(), k) == v]
+
+
+def test_the_local_map_crop_is_read_from_features(maze):
+    from hydra import compose, initialize_config_dir
+
+    from mapexplore.__main__ import CONFIG_PATH
+    from mapexplore.envs.factory import make_env
+
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+        cfg = compose("config", overrides=["features.local_map_size=16"])
+    td = make_env(cfg).reset()
+    assert td["local_map"].shape[-2:] == (8, 8)  # 16 cells at the default stride of 2

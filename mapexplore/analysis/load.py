@@ -23,6 +23,7 @@ from pathlib import Path
 import pandas as pd
 import yaml
 
+from mapexplore.errors import NoRunsError
 from mapexplore.records import BASE_COLUMNS
 
 #: Config columns joined onto every row: column name -> dotted key of the job's config.
@@ -47,10 +48,6 @@ ADDED_TERMS = ["idle_weight", "time_penalty_weight"]
 #: Hydra group choices joined as columns (``reward`` becomes ``reward_structure``: the
 #: episode rows' ``reward`` is the episode's reward).
 CHOICES = {"reward": "reward_structure", "method": "method", "slam": "slam"}
-
-
-class NoRunsError(FileNotFoundError):
-    """The path holds no run (no ``episodes.csv`` anywhere below it)."""
 
 
 #: Where a results folder keeps a run's records: the run directory's file -> (folder, suffix).
