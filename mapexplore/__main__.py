@@ -159,6 +159,7 @@ def main() -> None:
     from mapexplore import sweeps
 
     sys.argv[1:] = _schema_plus(sys.argv[1:])
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # its storage notices are noise
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")  # config errors reach the handler below
     try:
         _app()

@@ -107,8 +107,17 @@ def test_resume_without_a_checkpoint_says_so_and_starts_clean(tmp_path):
     _ok(done)
     assert "no checkpoint" in done.stderr + done.stdout
     fresh = tmp_path / "fresh"
-    _ok(_app(fresh))
+    proc = _app(fresh)
+    _ok(proc)
     assert _rows(out) == _rows(fresh)
+    # what a user sees: the frames it was given, no torchrl notices, a short summary
+    assert json.loads((fresh / "summary.json").read_text())["frames"] == 400
+    assert "warn" not in proc.stderr.lower() and "[torchrl]" not in proc.stderr + proc.stdout
+    assert "final test: completeness" in proc.stderr + proc.stdout
+    assert "periodic tests (frame: completeness): 200:" in proc.stderr + proc.stdout
+    from PIL import Image
+
+    assert min(Image.open(fresh / "best_eval_map.png").size) >= 600  # readable
 
 
 def test_a_directory_holding_a_run_is_refused_without_resume(tmp_path):
