@@ -133,11 +133,22 @@ def test_a_directory_holding_a_run_is_refused_without_resume(tmp_path):
     assert "already finished" in again.stderr + again.stdout and _rows(out) == rows
 
 
-@pytest.mark.parametrize("damage", ["truncated", "empty", "directory", "no_replay", "weights"])
-def test_a_damaged_checkpoint_is_one_clear_message(tmp_path, damage):
-    out = tmp_path / "run"
+@pytest.fixture(scope="module")
+def unfinished(tmp_path_factory):
+    """A smoke run whose summary is gone: killed in its final test, so ``resume=true``
+    loads its checkpoint."""
+    out = tmp_path_factory.mktemp("unfinished") / "run"
     _ok(_app(out))
-    (out / "summary.json").unlink()  # an unfinished run, to resume
+    (out / "summary.json").unlink()
+    return out
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "directory", "no_replay", "weights"])
+def test_a_damaged_checkpoint_is_one_clear_message(tmp_path, unfinished, damage):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(unfinished, out)
     ckpt = out / "latest.pt"
     if damage == "truncated":
         ckpt.write_bytes(ckpt.read_bytes()[:1000])
@@ -148,12 +159,8 @@ def test_a_damaged_checkpoint_is_one_clear_message(tmp_path, damage):
         ckpt.mkdir()
     elif damage == "no_replay":
         for folder in out.glob("replay-*"):
-            import shutil
-
             shutil.rmtree(folder)
     else:
-        import shutil
-
         shutil.copy(out / "best.pt", ckpt)
     phrase = {"no_replay": "replay buffer", "weights": "weights only"}.get(damage, "damaged")
     _refused(_app(out, "resume=true"), str(ckpt), phrase)
@@ -357,3 +364,42 @@ def test_the_local_map_crop_is_read_from_features(maze):
         cfg = compose("config", overrides=["features.local_map_size=16"])
     td = make_env(cfg).reset()
     assert td["local_map"].shape[-2:] == (8, 8)  # 16 cells at the default stride of 2
+
+
+def test_resuming_into_the_final_tests_keeps_the_last_losses(tmp_path, unfinished):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(unfinished, out)
+    rows = [r for r in _rows(out) if r["eval_set"] != "final"]
+    _ok(_app(out, "resume=true"))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["final_losses"] and summary["frames"] == 400
+    assert [r for r in _rows(out) if r["eval_set"] != "final"] == rows  # tests run again only
+
+
+def test_agents_mappers_and_policy_sources_follow_their_protocols(maze):
+    import torch
+    from torchrl.data import Bounded
+
+    from mapexplore.agents import AGENTS
+    from mapexplore.policies import FrontierSource
+    from mapexplore.protocols import Agent, PolicySource, StoppingPolicy
+    from mapexplore.slam.mappers import GroundTruthMapper, OdometryMapper
+    from mapexplore.slam.rbpf import RBPFMapper
+
+    methods = ("prepare_env", "make_buffer", "noise_step", "update", "state_dict",
+               "load_state_dict")  # fmt: skip
+    for name, (agent_cls, _) in AGENTS.items():
+        assert all(callable(getattr(agent_cls, m, None)) for m in methods), name
+    spec = Bounded(low=torch.tensor([0.1, -2.84]), high=torch.tensor([0.22, 2.84]), shape=(2,))
+    ddpg_cls, ddpg_params = AGENTS["ddpg"]
+    assert isinstance(ddpg_cls(20, spec, ddpg_params(), torch.device("cpu")), Agent)
+    for mapper in (GroundTruthMapper, OdometryMapper, RBPFMapper):
+        names = ("reset", "update", "completeness", "entropy", "ternary", "n_eff")
+        assert all(callable(getattr(mapper, m, None)) for m in names), mapper
+    assert isinstance(FrontierSource(), PolicySource)
+    from mapexplore.agents.frontier import FrontierExplorer
+
+    explorer = FrontierExplorer(maze.grid, 0.105, 0.22, 2.84)
+    assert isinstance(explorer, StoppingPolicy)
