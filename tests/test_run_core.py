@@ -249,6 +249,9 @@ def test_help_describes_the_app():
     _ok(proc)
     for phrase in ("Modes (mode=)", "rollout", "+experiment=", "resume=true"):
         assert phrase in proc.stdout, phrase
+    for group in ("algo", "reward", "budget", "slam", "logger", "experiment"):
+        for option in (ROOT / "conf" / group).glob("*.yaml"):  # the listed groups are whole
+            assert option.stem in proc.stdout, (group, option.stem)
 
 
 def test_identity_ignores_options_at_their_neutral_value():

@@ -22,6 +22,11 @@ template: |
     eval     test checkpoint=PATH, or algo=frontier, on env.floorplan / eval.plans
     rollout  drive a scripted wall-avoider through the plan: map, trajectory, GIF
 
-  Groups (GROUP=OPTION):
-  $APP_CONFIG_GROUPS
+  Main groups (GROUP=OPTION; conf/GROUP/*.yaml):
+    algo     ddpg (default), ddpg_thesis, dqn, drqn, frontier
+    reward   curiosity (default), oracle, infogain, baseline
+    budget   short (default), smoke, thesis, thesis_176k
+    slam     ground_truth (default), odometry, rbpf
+    logger   csv (default), wandb (offline), none
+    +experiment=  reward_comparison, generalization, random_start, ddpg_vs_drqn, k_tuning, smoke
   ${hydra.help.footer}
