@@ -8,10 +8,15 @@ Each figure is the best of ``--repeat`` timed runs (the ``timeit`` convention: t
 can only slow a run down); ``*_median`` keys give the median. Keys: ``steps_per_s_1`` (one
 robot), ``robot_steps_per_s_16`` (a natively batched env of 16),
 ``serial_robot_steps_per_s_16`` (16 single envs in a ``SerialEnv``, for comparison),
-``base_steps_per_s_1`` (one robot without mapping) and ``us_per_robot_step`` for physics,
-lidar and mapping measured on their own, and ``machine``: the host line of
-:func:`mapexplore.host.describe`. With ``--train``: ``ddpg_updates_per_s`` (thesis
-DDPG, batch 64) and ``train_wall_s_per_10k_frames`` of a real training run.
+``base_steps_per_s_1`` (one robot without mapping), ``robot_steps_per_s_64``, and
+``us_per_robot_step`` for physics, lidar and mapping measured on their own. The env training
+steps — the full ``make_env`` with the default curiosity reward and features — gives
+``train_env_steps_per_s_1``, ``train_env_robot_steps_per_s_16`` and ``_64``, their ratios to
+the simulator with mapping (``train_env_ratio_*``, taken within the run) and
+``us_per_env_step_transforms_*``: the microseconds each transform adds to an env step.
+``machine`` is the host line of :func:`mapexplore.host.describe`. With ``--train``:
+``ddpg_updates_per_s`` (thesis DDPG, batch 64) and ``train_wall_s_per_10k_frames`` of a real
+training run.
 """
 
 from __future__ import annotations
@@ -83,6 +88,46 @@ def component_times(plan_name: str = "apartment", reps: int = 300) -> dict[str, 
         out["lidar"] += t2 - t1
         out["mapping"] += t3 - t2
     return {k: round(v / reps * 1e6, 1) for k, v in out.items()}
+
+
+def training_env(plan: str, num_envs: int | None):
+    """The env training steps: the full :func:`~mapexplore.envs.factory.make_env` of the
+    default config (curiosity reward, the thesis's features) on ``plan``."""
+    from hydra import compose, initialize_config_dir
+
+    from mapexplore.__main__ import CONFIG_PATH
+    from mapexplore.config import register_resolvers
+    from mapexplore.envs.factory import make_env
+
+    register_resolvers()
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+        cfg = compose("config", overrides=[f"env.floorplan={plan}"])
+    return make_env(cfg, num_envs=num_envs)
+
+
+def transform_times(env, steps: int = 300) -> dict[str, float]:
+    """Microseconds per env step spent in each transform of ``env`` (its ``_step``)."""
+    from torchrl.envs import Compose
+
+    def leaves(t):
+        return [x for c in t for x in leaves(c)] if isinstance(t, Compose) else [t]
+
+    steps_per_second(env, 10, warmup=0)  # first steps (lazy set-up) are not what is measured
+    spent: dict[str, float] = {}
+    for t in leaves(env.transform):
+        name, inner = type(t).__name__, t._step
+
+        def timed(td, next_td, inner=inner, name=name):
+            t0 = time.perf_counter()
+            out = inner(td, next_td)
+            spent[name] = spent.get(name, 0.0) + time.perf_counter() - t0
+            return out
+
+        t._step = timed
+    steps_per_second(env, steps, warmup=0)
+    for t in leaves(env.transform):
+        del t._step  # the class's method again
+    return {k: round(v / steps * 1e6, 1) for k, v in sorted(spent.items(), key=lambda x: -x[1])}
 
 
 def _best(measure, repeat: int) -> tuple[float, float]:
@@ -208,6 +253,8 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     batched = make_base_env(fp, num_envs=16, seed=0)
     serial = SerialEnv(16, lambda: make_base_env(fp, seed=0))
     base = ExploreEnv(fp, seed=0)
+    batched64 = make_base_env(fp, num_envs=64, seed=0)
+    train1, train16, train64 = (training_env(plan, n) for n in (None, 16, 64))
     figures = {
         "steps_per_s_1": lambda: steps_per_second(single, steps),
         "robot_steps_per_s_16": lambda: 16 * steps_per_second(batched, max(steps // 16, 20)),
@@ -215,10 +262,31 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
             16 * steps_per_second(serial, max(steps // 32, 10), warmup=5)
         ),
         "base_steps_per_s_1": lambda: steps_per_second(base, steps),
+        "robot_steps_per_s_64": lambda: 64 * steps_per_second(batched64, max(steps // 64, 10)),
+        "train_env_steps_per_s_1": lambda: steps_per_second(train1, steps),
+        "train_env_robot_steps_per_s_16": lambda: (
+            16 * steps_per_second(train16, max(steps // 16, 20))
+        ),
+        "train_env_robot_steps_per_s_64": lambda: (
+            64 * steps_per_second(train64, max(steps // 64, 10))
+        ),
     }
     for key, measure in figures.items():
         result[key], result[f"{key}_median"] = _best(measure, repeat)
     serial.close()
+    # the targets are ratios within this one run, so that the machine's drift cancels
+    result["train_env_ratio_1"] = round(
+        result["train_env_steps_per_s_1"] / result["steps_per_s_1"], 3
+    )
+    for n in (16, 64):
+        result[f"train_env_ratio_{n}"] = round(
+            result[f"train_env_robot_steps_per_s_{n}"] / result[f"robot_steps_per_s_{n}"], 3
+        )
+    result["robot_steps_ratio_64_to_16"] = round(
+        result["robot_steps_per_s_64"] / result["robot_steps_per_s_16"], 3
+    )
+    result["us_per_env_step_transforms_1"] = transform_times(train1)
+    result["us_per_env_step_transforms_16"] = transform_times(train16, max(steps // 16, 20))
     result["us_per_robot_step"] = component_times(plan)
     result["machine"] = describe()
     result["torch"] = torch.__version__

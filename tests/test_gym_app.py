@@ -116,9 +116,16 @@ def test_benchmark_prints_json_line():
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
-    for key in ("steps_per_s_1", "robot_steps_per_s_16", "serial_robot_steps_per_s_16"):
-        assert result[key] > 0
+    for key in ("steps_per_s_1", "robot_steps_per_s_16", "serial_robot_steps_per_s_16",
+                "robot_steps_per_s_64", "train_env_steps_per_s_1",
+                "train_env_robot_steps_per_s_16", "train_env_robot_steps_per_s_64"):  # fmt: skip
+        assert result[key] > 0, key
     assert set(result["us_per_robot_step"]) == {"physics", "lidar", "mapping"}
+    # the training env is the simulator with mapping plus transforms: slower, never faster
+    assert 0 < result["train_env_ratio_1"] < 1.5 and 0 < result["train_env_ratio_16"] < 1.5
+    assert {"Reward", "EpisodeMetrics", "LidarDownsample"} <= set(
+        result["us_per_env_step_transforms_1"]
+    )
     assert f" cores, torch {torch.__version__}" in result["machine"]
     assert "torch kernels" in result["machine"]
 
