@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
@@ -93,18 +93,18 @@ class EpisodeMetrics(Transform):
         ]
 
     def _write(self, td: TensorDictBase) -> TensorDictBase:
+        """One float32 block of the running totals, split into ``(*b, 1)`` views: one
+        conversion and one tensordict per step."""
         b = td.batch_size
-        n = max(int(np.prod(b)), 1)
-        values = {
-            k: torch.as_tensor(self._totals[:, j], dtype=torch.float32).reshape(*b, 1)
-            for j, k in enumerate(self._columns())
-        }
+        columns = self._columns()
+        block = torch.from_numpy(self._totals.astype(np.float32)).reshape(*b, len(columns))
+        values = dict(zip(columns, block.split(1, dim=-1), strict=True))
         values["map_completeness"] = td.get(COMPLETENESS).clone()
         values["success"] = td.get("success").clone()
         values["pose_error_m"] = values["pose_error_m"] / values["actions"].clamp(min=1.0)
-        values["actions"] = values["actions"].reshape(n).to(torch.int64).reshape(*b, 1)
-        values["n_eff_min"] = torch.as_tensor(self._n_eff, dtype=torch.float32).reshape(*b, 1)
-        td.set("episode", td.empty().update(values))
+        values["actions"] = values["actions"].to(torch.int64)
+        values["n_eff_min"] = torch.from_numpy(self._n_eff.astype(np.float32)).reshape(*b, 1)
+        td.set("episode", TensorDict(values, batch_size=b, device=td.device))
         return td
 
     def _reset(self, tensordict, tensordict_reset):

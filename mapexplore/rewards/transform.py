@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
@@ -93,11 +93,15 @@ class Reward(Transform):
                     paid[k] = np.where(taken, 0.0, paid[k])
         total = sum(paid.values()) if paid else np.zeros(n)
         b, dev = next_tensordict.batch_size, next_tensordict.device
-        as_t = lambda v: torch.as_tensor(np.asarray(v, np.float32), device=dev).reshape(*b, 1)  # noqa: E731
-        next_tensordict.set("reward", as_t(total))
-        next_tensordict.set(
-            TERMS_KEY, next_tensordict.empty().update({k: as_t(v) for k, v in paid.items()})
-        )
+        # the total and every term's share in one float32 block, split into (*b, 1) views
+        block = np.empty((n, 1 + len(paid)), np.float32)
+        block[:, 0] = total
+        for j, v in enumerate(paid.values()):
+            block[:, 1 + j] = v
+        cols = torch.from_numpy(block).to(dev).reshape(*b, block.shape[1]).split(1, dim=-1)
+        next_tensordict.set("reward", cols[0])
+        shares = TensorDict(dict(zip(paid, cols[1:], strict=True)), batch_size=b, device=dev)
+        next_tensordict.set(TERMS_KEY, shares)
         return next_tensordict
 
     def transform_reward_spec(self, reward_spec: Composite) -> Composite:
