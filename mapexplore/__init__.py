@@ -21,4 +21,4 @@ def _register_gymnasium() -> None:
 
 
 _register_gymnasium()
-register_resolvers()
+register_resolvers(schema=False)  # the schema imports torch: registered where configs are composed

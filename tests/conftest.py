@@ -9,6 +9,10 @@ import yaml
 
 os.environ.setdefault("WANDB_MODE", "disabled")
 
+from mapexplore.config import register_resolvers
+
+register_resolvers()  # the config schema, for the tests that compose configs
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

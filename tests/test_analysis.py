@@ -553,6 +553,7 @@ def test_reproduce_refuses_to_overwrite_another_budgets_results(tmp_path):
     assert (out / "COMMANDS.md").read_text() == commands
 
 
+@pytest.mark.slow
 def test_reproduce_adds_a_piece_to_the_results_of_a_sweep_folder_since_lost(tmp_path):
     """A study run in two pieces whose first sweep folder is gone before the second (a new
     machine): the results hold both pieces' runs, records, command lines and hosts."""

@@ -35,8 +35,18 @@ def _train(tmp_path, *overrides):
     return out
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "dqn", "drqn"])
-@pytest.mark.parametrize("reward", REWARDS)
+#: Each algorithm and each reward once by default; the rest of the grid with the slow tests.
+QUICK = {("ddpg", "curiosity"), ("dqn", "baseline"), ("drqn", "infogain"), ("ddpg", "oracle")}
+
+
+@pytest.mark.parametrize(
+    ("algo", "reward"),
+    [
+        pytest.param(a, r, marks=() if (a, r) in QUICK else pytest.mark.slow)
+        for a in ("ddpg", "dqn", "drqn")
+        for r in REWARDS
+    ],
+)
 def test_smoke_every_algo_and_reward(tmp_path, algo, reward):
     out = _train(tmp_path, f"algo={algo}", f"reward={reward}")
     summary = json.loads((out / "summary.json").read_text())
@@ -468,7 +478,7 @@ def test_reuse_training_gives_the_rows_of_a_job_that_trained_itself(tmp_path):
     assert "no such directory" in missing.stdout + missing.stderr
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "drqn"])
+@pytest.mark.parametrize("algo", ["ddpg", pytest.param("drqn", marks=pytest.mark.slow)])
 def test_same_seed_same_training_run(tmp_path, algo):
     """Two jobs of one config and seed write the same training and test episodes, learning
     updates included; another seed does not."""
@@ -481,6 +491,7 @@ def test_same_seed_same_training_run(tmp_path, algo):
     assert first != _episodes(_train(tmp_path / "c", *args, "seed=1"))
 
 
+@pytest.mark.slow
 def test_repeat_checks_a_recorded_run_on_this_machine(tmp_path):
     """``python -m mapexplore.repeat`` trains a recorded run again for its first training
     episodes and finds them equal to the record on the machine that made it; a record they

@@ -142,7 +142,7 @@ def _config(run_dir: Path) -> dict:
     path = run_dir / ".hydra" / "config.yaml"
     if not path.is_file():
         return {}
-    register_resolvers()
+    register_resolvers(schema=False)  # resolvers only: no compose here
     cfg = OmegaConf.load(path)
     try:
         return OmegaConf.to_container(cfg, resolve=True)

@@ -40,12 +40,14 @@ def sweep_subdir(study: str | None, num: int, override_dirname: str) -> str:
     return override_dirname or "default" if study else str(num)
 
 
-def register_resolvers() -> None:
-    """Register the resolvers above and the config schema (:mod:`mapexplore.config.schema`);
-    call before composing a config."""
-    from mapexplore.config.schema import register
+def register_resolvers(schema: bool = True) -> None:
+    """Register the resolvers above and, with ``schema``, the config schema
+    (:mod:`mapexplore.config.schema`, which imports the agents and so torch); call before
+    composing a config. ``import mapexplore`` registers the resolvers alone."""
+    if schema:
+        from mapexplore.config.schema import register
 
-    register()
+        register()
     OmegaConf.register_new_resolver("novelty_k", novelty_k, replace=True)
     OmegaConf.register_new_resolver("sweep_dir", sweep_dir, replace=True, use_cache=True)
     OmegaConf.register_new_resolver("sweep_subdir", sweep_subdir, replace=True)
