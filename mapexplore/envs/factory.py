@@ -124,9 +124,7 @@ def _make_reward(spec):
 
 
 def _features(cfg, sim: SimParams, plan: FloorPlan):
-    """The ``features.parts`` transforms and their concatenation into ``observation``."""
-    from torchrl.envs import CatTensors, Compose
-
+    """The ``features.parts`` and their concatenation into ``observation``, in one transform."""
     from mapexplore.envs import features as F
 
     feat, ep = cfg["features"], cfg["episode"]
@@ -144,8 +142,7 @@ def _features(cfg, sim: SimParams, plan: FloorPlan):
         "completeness_remaining": lambda: F.CompletenessRemaining(threshold),
         "steps_remaining": lambda: F.StepsRemaining(max_steps),
     }
-    feats = [makers[p]() for p in parts]
-    return Compose(*feats, CatTensors([f.out_key for f in feats], "observation", del_keys=False))
+    return F.Features([makers[p]() for p in parts])
 
 
 def make_envs(cfg: Mapping[str, Any], *, seed: int = 0) -> tuple[TransformedEnv, TransformedEnv]:

@@ -128,3 +128,44 @@ class StepsRemaining(_Feature):
     def compute(self, td, prev):
         t = td.get("step_count").to(torch.float32)
         return (self.max_steps - t) / self.max_steps
+
+
+class Features(Transform):
+    """The observation in one pass: each part of ``features.parts`` (thesis eq. 4.10) under
+    its own key and all of them concatenated into ``observation``.
+
+    One transform instead of one per part plus a ``CatTensors``: the parts are the small
+    feature classes above, asked for their values in turn, and the env step pays for one
+    transform call. The concatenation is in the order of the parts' keys, sorted, as
+    ``CatTensors`` orders it, so checkpoints trained before keep their observation layout.
+
+    Args:
+        parts: The feature objects, in observation order.
+        out_key: Key of the concatenation.
+    """
+
+    def __init__(self, parts: list[_Feature], out_key: str = "observation") -> None:
+        super().__init__(in_keys=[], out_keys=[*(p.out_key for p in parts), out_key])
+        self.parts, self.out_key = list(parts), out_key
+        self._order = sorted(range(len(self.parts)), key=lambda i: self.parts[i].out_key)
+
+    def _write(self, td: TensorDictBase, prev: TensorDictBase | None) -> TensorDictBase:
+        values = [p.compute(td, prev) for p in self.parts]
+        for part, value in zip(self.parts, values, strict=True):
+            td.set(part.out_key, value)
+        td.set(self.out_key, torch.cat([values[i] for i in self._order], dim=-1))
+        return td
+
+    def _reset(self, tensordict, tensordict_reset):
+        return self._write(tensordict_reset, None)
+
+    def _step(self, tensordict, next_tensordict):
+        return self._write(next_tensordict, tensordict)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        b = observation_spec.shape
+        for part in self.parts:
+            observation_spec[part.out_key] = Unbounded((*b, part.size), dtype=torch.float32)
+        size = sum(p.size for p in self.parts)
+        observation_spec[self.out_key] = Unbounded((*b, size), dtype=torch.float32)
+        return observation_spec
