@@ -47,7 +47,7 @@ def _set_threads(cfg: DictConfig, parallel_jobs: int) -> None:
     cores = os.cpu_count() or 1
     if parallel_jobs <= 0:  # joblib's n_jobs=-1: one job per core
         parallel_jobs = cores
-    threads = cfg.get("threads")
+    threads = cfg.threads
     if threads is None and parallel_jobs > 1:
         threads = max(1, cores // parallel_jobs)
     if threads is not None:

@@ -149,11 +149,10 @@ def eval_schedule(cfg: DictConfig, plan) -> tuple[str | list[str], int]:
     ``repeats`` defaults to ``budget.eval_episodes`` from one start and to 1 per start for
     several; for ``uniform``/``random`` it is the number of episodes.
     """
-    ev = cfg.get("eval") or {}
-    starts, repeats = ev.get("starts"), ev.get("repeats")
+    starts, repeats = cfg.eval.starts, cfg.eval.repeats
     names = [s.name for s in plan.starts]
     if starts is None:
-        starts = cfg.env.get("start", "first")
+        starts = cfg.env.start
     if OmegaConf.is_list(starts):
         starts = [str(s) for s in starts]
     listed = starts if isinstance(starts, list) else [starts]
@@ -189,7 +188,7 @@ def evaluate_on(cfg: DictConfig, source, plan: str | None = None, eval_set: str 
 
 def eval_plans(cfg: DictConfig) -> list[str]:
     """``eval.plans``: the plans an evaluation covers (default: ``env.floorplan``)."""
-    return [str(p) for p in (cfg.get("eval") or {}).get("plans") or []]
+    return [str(p) for p in cfg.eval.plans]
 
 
 def summary_table(rows: list[dict]):

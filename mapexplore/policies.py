@@ -100,9 +100,9 @@ def load_source(cfg: DictConfig, asked_algo: str | None = None):
     from mapexplore.envs.factory import make_env
     from mapexplore.run.recorder import RunDir
 
-    if cfg.algo.get("name") == "frontier":
+    if cfg.algo.name == "frontier":
         return FrontierSource(), {"algo": "frontier"}, 0
-    path = cfg.get("checkpoint")
+    path = cfg.checkpoint
     if not path:
         raise ConfigError(
             "mode=eval needs checkpoint=PATH (a latest.pt or best.pt of a run), "

@@ -123,9 +123,7 @@ def test_benchmark_prints_json_line():
     assert set(result["us_per_robot_step"]) == {"physics", "lidar", "mapping"}
     # the training env is the simulator with mapping plus transforms: slower, never faster
     assert 0 < result["train_env_ratio_1"] < 1.5 and 0 < result["train_env_ratio_16"] < 1.5
-    assert {"Reward", "EpisodeMetrics", "Features"} <= set(
-        result["us_per_env_step_transforms_1"]
-    )
+    assert {"Reward", "EpisodeMetrics", "Features"} <= set(result["us_per_env_step_transforms_1"])
     assert f" cores, torch {torch.__version__}" in result["machine"]
     assert "torch kernels" in result["machine"]
 

@@ -19,7 +19,7 @@ def rollout(cfg: DictConfig, out_dir: Path) -> dict:
     from mapexplore.envs.factory import make_env, make_sim_params
     from mapexplore.rollout import WallAvoider, run_rollout
 
-    if cfg.env.get("num_envs") not in (None, 1):
+    if cfg.env.num_envs not in (None, 1):
         raise ConfigError("the rollout job drives one robot: set env.num_envs=null")
     run = RunDir(out_dir)
     claim = run.claim("rollout", job_identity(cfg), bool(cfg.resume))

@@ -37,7 +37,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     if claim.status == "finished":
         log.info("%s already finished; nothing to resume", out_dir)
         return claim.summary
-    if cfg.algo.get("name") == "frontier":
+    if cfg.algo.name == "frontier":
         summary = frontier_job(cfg, run)
     elif (source := _reusable(cfg, out_dir)) is not None:
         summary = reused_job(cfg, run, source)
@@ -48,7 +48,7 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
 
 
 def _reusable(cfg: DictConfig, out_dir: Path) -> Path | None:
-    if not cfg.get("reuse_training"):
+    if not cfg.reuse_training:
         return None
     root = Path(str(cfg.reuse_training)).expanduser()
     if not root.is_dir():

@@ -218,7 +218,7 @@ class TrainingRun:
         terms = list(find_transform(self.parts.env, Reward).terms)
         self.writer = run.episodes(terms, plan.name, [s.name for s in plan.starts], self.seed)
         self.logger = run.make_logger(OmegaConf.to_container(cfg.logger, resolve=True))
-        self.stop_after = self.budget.get("stop_after_successes")
+        self.stop_after = self.budget.stop_after_successes
         self.checkpoint = claim.checkpoint
         self._t0 = time.time()
         self._trained_before = 0.0
