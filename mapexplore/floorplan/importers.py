@@ -52,7 +52,8 @@ def load_floorplan(
     """Load a built-in plan by name, or a native YAML, ROS map YAML or HouseExpo JSON file.
 
     Args:
-        name_or_path: ``maze``, ``apartment``, ``apartment2`` or a path.
+        name_or_path: ``maze``, ``apartment``, ``apartment2``, a path, or a generated plan
+            ``gen:FAMILY/SPLIT/INDEX`` (:mod:`mapexplore.floorplan.generate`).
         seed: Seed for picking starts of an imported plan that has no sidecar.
         robot_radius: Starts must be at least this far from every wall.
         resolution: Raster cell size in metres for the free area and the maps.
@@ -62,6 +63,8 @@ def load_floorplan(
         FloorPlanError: naming the file and the problem.
     """
     key = str(name_or_path)
+    if key.startswith("gen:"):
+        return _generated(key)
     if key in builtin_names():
         path = PLANS_DIR / f"{key}.yaml"
     else:
@@ -87,6 +90,19 @@ def load_floorplan(
             "map_server) or .json (HouseExpo)"
         )
     return plan.validate(robot_radius)
+
+
+def _generated(key: str) -> FloorPlan:
+    """``gen:FAMILY/SPLIT/INDEX``: plan ``INDEX`` of a generated family's split."""
+    from mapexplore.floorplan.generate import generate
+
+    parts = key.removeprefix("gen:").split("/")
+    if len(parts) != 3 or not parts[2].isdigit():
+        raise FloorPlanError(
+            f"{key}: a generated plan is gen:FAMILY/SPLIT/INDEX, e.g. gen:rooms/test/17 "
+            "(a fresh plan at every reset, gen:FAMILY/SPLIT, needs per-robot plans)"
+        )
+    return generate(parts[0], parts[1], int(parts[2]))
 
 
 def _read_yaml(path: Path) -> object:
