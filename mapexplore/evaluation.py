@@ -11,6 +11,7 @@ and ``eval.repeats`` how many episodes from each. Nothing here writes a file: th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -176,8 +177,12 @@ def evaluate_on(cfg: DictConfig, source, plan: str | None = None, eval_set: str 
     from mapexplore.floorplan import load_floorplan
 
     plan = str(plan or cfg.env.floorplan)
-    starts, episodes = eval_schedule(cfg, load_floorplan(plan))
-    single = OmegaConf.merge(cfg, {"env": {"num_envs": None, "floorplan": plan, "start": starts}})
+    floorplan = load_floorplan(plan)
+    starts, episodes = eval_schedule(cfg, floorplan)
+    changes = {"env": {"num_envs": None, "floorplan": plan, "start": starts}}
+    if cfg.eval.steps_per_m2 is not None:  # T scaled to the plan's free area
+        changes["episode"] = {"max_steps": episode_steps(cfg, floorplan)}
+    single = OmegaConf.merge(cfg, changes)
     seed = int(cfg.seed) + 10_000
     env, policy = source.make(single, seed)
     env.set_seed(seed)
@@ -186,9 +191,26 @@ def evaluate_on(cfg: DictConfig, source, plan: str | None = None, eval_set: str 
     return evaluate(policy, env, episodes, eval_set=eval_set, keep=keep, tag=tag)
 
 
+#: The fewest steps an episode gets when T follows the free area (``eval.steps_per_m2``).
+MIN_EPISODE_STEPS = 100
+
+
+def episode_steps(cfg: DictConfig, plan) -> int:
+    """T of a test episode on ``plan``: ``eval.steps_per_m2`` per m² of free area, at least
+    :data:`MIN_EPISODE_STEPS`."""
+    return max(MIN_EPISODE_STEPS, math.ceil(cfg.eval.steps_per_m2 * plan.free_area_m2))
+
+
 def eval_plans(cfg: DictConfig) -> list[str]:
-    """``eval.plans``: the plans an evaluation covers (default: ``env.floorplan``)."""
-    return [str(p) for p in cfg.eval.plans]
+    """``eval.plans`` and, with ``eval.generated_family``, the first
+    ``eval.generated_count`` plans of that family's ``eval.generated_split``: the plans an
+    evaluation covers (none: ``env.floorplan``)."""
+    ev = cfg.eval
+    plans = [str(p) for p in ev.plans]
+    if ev.generated_family is not None:
+        family, split = ev.generated_family, ev.generated_split
+        plans += [f"gen:{family}/{split}/{i}" for i in range(int(ev.generated_count))]
+    return plans
 
 
 def summary_table(rows: list[dict]):

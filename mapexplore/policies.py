@@ -91,6 +91,24 @@ class FrontierSource:
         return env, explorer
 
 
+class WallFollowerSource:
+    """The scripted wall-avoiding explorer (:class:`~mapexplore.rollout.WallAvoider`)."""
+
+    def make(self, cfg: DictConfig, seed: int):
+        from mapexplore.envs.factory import make_env, make_sim_params
+        from mapexplore.rollout import ScriptedPolicy, WallAvoider
+
+        env = make_env(cfg, seed=seed, emit_map=True)
+        robot = make_sim_params(OmegaConf.to_container(cfg.env, resolve=True)).robot
+        avoider = WallAvoider(robot.max_linear, robot.max_angular, float(cfg.algo.clearance),
+                              seed=seed)  # fmt: skip
+        return env, ScriptedPolicy(avoider)
+
+
+#: The explorers that need no checkpoint, by ``algo.name``.
+SCRIPTED = {"frontier": FrontierSource, "wall_follower": WallFollowerSource}
+
+
 def load_source(cfg: DictConfig, asked_algo: str | None = None):
     """The policy source ``mode=eval`` tests, a description and its training frames.
 
@@ -100,13 +118,13 @@ def load_source(cfg: DictConfig, asked_algo: str | None = None):
     from mapexplore.envs.factory import make_env
     from mapexplore.run.recorder import RunDir
 
-    if cfg.algo.name == "frontier":
-        return FrontierSource(), {"algo": "frontier"}, 0
+    if cfg.algo.name in SCRIPTED:
+        return SCRIPTED[cfg.algo.name](), {"algo": str(cfg.algo.name)}, 0
     path = cfg.checkpoint
     if not path:
         raise ConfigError(
             "mode=eval needs checkpoint=PATH (a latest.pt or best.pt of a run), "
-            "or algo=frontier for the frontier explorer"
+            "or algo=frontier (or nearest_frontier, wall_follower) for a scripted explorer"
         )
     path = Path(str(path)).expanduser()
     if not path.is_file():

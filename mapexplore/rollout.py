@@ -56,6 +56,30 @@ class WallAvoider:
         return np.array([self.max_linear, w])
 
 
+@dataclass(frozen=True)
+class WallFollowerParams:
+    """``algo=wall_follower``: the :class:`WallAvoider` as a test entrant (a floor that any
+    explorer should beat).
+
+    Args:
+        clearance: Turn on the spot when anything ahead is closer than this (m).
+    """
+
+    clearance: float = 0.45
+
+
+class ScriptedPolicy:
+    """A scan-to-setpoint explorer as a policy of a single-robot env's tensordict."""
+
+    def __init__(self, explorer: WallAvoider) -> None:
+        self.explorer = explorer
+
+    def __call__(self, td):
+        action = self.explorer(td.get("scan").numpy())
+        td.set("action", torch.as_tensor(action, dtype=torch.float32))
+        return td
+
+
 def run_rollout(
     env,
     policy: WallAvoider,

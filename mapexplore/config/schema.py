@@ -24,6 +24,7 @@ from mapexplore.agents.dqn import DQNParams
 from mapexplore.agents.drqn import DRQNParams
 from mapexplore.agents.frontier import FrontierParams
 from mapexplore.errors import ConfigError
+from mapexplore.rollout import WallFollowerParams
 from mapexplore.sensors.lidar import LidarParams
 from mapexplore.sensors.odometry import OdometryParams
 from mapexplore.sim.world import ControllerParams, RobotParams, WorldParams
@@ -133,6 +134,13 @@ class EvalConfig:
     repeats: Optional[int] = ranged(None, at_least(1), "episodes per start")
     gif: str = ranged("best", one_of("none", "best", "all"))
     plans: list[str] = field(default_factory=list)
+    #: also the plans 0 .. generated_count - 1 of a generated family's split
+    generated_family: Optional[str] = ranged(None, lambda v: None if v is None else
+                                             one_of("rooms", "dungeon")(v))  # fmt: skip
+    generated_split: str = ranged("test", one_of("train", "val", "test"))
+    generated_count: int = ranged(100, at_least(1), "generated plans tested")
+    #: T of each test episode as steps per m² of the plan's free area (null: episode.max_steps)
+    steps_per_m2: Optional[float] = ranged(None, in_range(0.0, 1000.0, low_open=True))
 
 
 @dataclass
@@ -195,6 +203,7 @@ ALGO_SCHEMAS = {
         ("dqn", DQNParams),
         ("drqn", DRQNParams),
         ("frontier", FrontierParams),
+        ("wall_follower", WallFollowerParams),
     )
 }
 

@@ -38,7 +38,7 @@ def evaluate_run(cfg: DictConfig, out_dir: Path, asked_algo: str | None = None) 
     if claim.status == "finished":
         log.info("%s already finished; nothing to do", out_dir)
         return claim.summary
-    if info["algo"] != "frontier":
+    if "checkpoint" in info:
         log.info("evaluating the %s agent of %s", info["algo"], info["checkpoint"])
     probe = make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=0)
     plan = probe.base_env.plan

@@ -1,0 +1,196 @@
+"""The unseen-plans leaderboard: ``python -m mapexplore.analysis.leaderboard SWEEP --out DIR``.
+
+Reads the jobs of an ``+experiment=unseen_plans`` sweep (one job per entrant and plan
+family), and writes into ``DIR``:
+
+* ``leaderboard.csv`` / ``.md``: per family and entrant, the plans, success at C, mean and
+  median path length (m) and actions to C, completeness at T, crash steps and SLAM pose
+  error; and, against the reference entrant (nearest frontier) on the plans both mapped,
+  the paired ratio of path lengths (sum over sum) with a paired bootstrap 95 % interval
+  and the Wilcoxon signed-rank p of the paired differences;
+* ``failures.csv``: every episode that did not reach C, with its completeness and reason;
+* ``coverage_<family>.png``: mean completeness against distance driven;
+* ``worst_<entrant>_<family>.png``: a sheet of each entrant's eight worst plans.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from mapexplore.errors import NoRunsError
+
+REFERENCE = "nearest_frontier"
+BOOTSTRAP = 10_000
+
+
+def _entrant(job: Path) -> tuple[str, str | None]:
+    """``(entrant, family)`` of a job: its ``algo`` choice (or checkpoint) and plan family."""
+    hydra = yaml.safe_load((job / ".hydra" / "hydra.yaml").read_text())["hydra"]
+    config = yaml.safe_load((job / ".hydra" / "config.yaml").read_text())
+    entrant = hydra["runtime"]["choices"].get("algo", "?")
+    if config.get("checkpoint"):
+        entrant = f"checkpoint:{Path(str(config['checkpoint'])).parent.name}"
+    return entrant, (config.get("eval") or {}).get("generated_family")
+
+
+def load(root: Path) -> pd.DataFrame:
+    """Every test episode of the sweep's jobs, with its entrant and family."""
+    frames = []
+    for episodes in sorted(Path(root).glob("*/episodes.csv")):
+        job = episodes.parent
+        if not (job / ".hydra" / "hydra.yaml").is_file():
+            continue
+        entrant, family = _entrant(job)
+        df = pd.read_csv(episodes)
+        df = df[df["phase"] == "eval"].assign(entrant=entrant, family=family, job=job.name)
+        frames.append(df)
+    if not frames:
+        raise NoRunsError(f"{root}: no sweep jobs with episodes.csv")
+    return pd.concat(frames, ignore_index=True)
+
+
+def _paired(df: pd.DataFrame, entrant: str, rng: np.random.Generator) -> dict:
+    """Path lengths to C of ``entrant`` against the reference on the plans both mapped."""
+    mine = df[(df.entrant == entrant) & (df.success == 1)].set_index("floorplan")
+    ref = df[(df.entrant == REFERENCE) & (df.success == 1)].set_index("floorplan")
+    plans = mine.index.intersection(ref.index)
+    out = {"paired_plans": len(plans), "path_ratio": np.nan, "ratio_ci_low": np.nan,
+           "ratio_ci_high": np.nan, "wilcoxon_p": np.nan}  # fmt: skip
+    if len(plans) == 0 or entrant == REFERENCE:
+        return out
+    a = mine.loc[plans, "trajectory_length_m"].to_numpy(float)
+    b = ref.loc[plans, "trajectory_length_m"].to_numpy(float)
+    idx = rng.integers(len(plans), size=(BOOTSTRAP, len(plans)))
+    boot = a[idx].sum(axis=1) / b[idx].sum(axis=1)
+    out.update(path_ratio=a.sum() / b.sum(), ratio_ci_low=float(np.quantile(boot, 0.025)),
+               ratio_ci_high=float(np.quantile(boot, 0.975)))  # fmt: skip
+    if len(plans) >= 2 and np.any(a != b):
+        from scipy.stats import wilcoxon
+
+        out["wilcoxon_p"] = float(wilcoxon(a, b).pvalue)
+    return out
+
+
+def leaderboard(df: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
+    """One row per family and entrant (see the module docstring)."""
+    rows = []
+    for (family, entrant), g in df.groupby(["family", "entrant"], sort=True):
+        done = g[g.success == 1]
+        rng = np.random.default_rng(seed)
+        rows.append({
+            "family": family,
+            "entrant": entrant,
+            "plans": g.floorplan.nunique(),
+            "success_rate": g.success.mean(),
+            "failures": int((g.success == 0).sum()),
+            "mean_path_to_c_m": done.trajectory_length_m.mean(),
+            "median_path_to_c_m": done.trajectory_length_m.median(),
+            "mean_actions_to_c": done.actions.mean(),
+            "completeness_at_end": g.map_completeness.mean(),
+            "crash_steps": g.crash_steps.mean(),
+            "pose_error_m": g.pose_error_m.mean(),
+            **_paired(df[df.family == family], entrant, rng),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def failures(df: pd.DataFrame) -> pd.DataFrame:
+    """Every episode that did not reach C: family, entrant, plan, completeness, reason."""
+    cols = ["family", "entrant", "floorplan", "map_completeness", "end_reason", "actions"]
+    return df[df.success == 0][cols].sort_values(["family", "entrant", "map_completeness"])
+
+
+def coverage(root: Path, df: pd.DataFrame, family: str, out: Path, step: float = 0.5) -> Path:
+    """Mean completeness against distance driven, one line per entrant."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for entrant, jobs in df[df.family == family].groupby("entrant").job:
+        curves = []
+        for job in sorted(set(jobs)):
+            t = pd.read_csv(Path(root) / job / "eval_trajectories.csv")
+            for _, ep in t.groupby(["floorplan", "episode"]):
+                d = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(ep.x), np.diff(ep.y)))])
+                curves.append((d, ep.map_completeness.to_numpy()))
+        grid = np.arange(0.0, max(d[-1] for d, _ in curves) + step, step)
+        # an episode's completeness stays at its last value once it has stopped
+        mean = np.mean([np.interp(grid, d, c, right=c[-1]) for d, c in curves], axis=0)
+        ax.plot(grid, mean, label=f"{entrant} ({len(curves)} plans)")
+    ax.set(xlabel="distance driven (m)", ylabel="mean map completeness",
+           title=f"unseen {family} plans (test split)")  # fmt: skip
+    ax.axhline(0.93, color="grey", ls=":", lw=1)
+    ax.legend()
+    path = out / f"coverage_{family}.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def worst_sheet(df: pd.DataFrame, entrant: str, family: str, out: Path, n: int = 8) -> Path:
+    """The ``n`` plans ``entrant`` mapped worst (then took longest on) as a contact sheet."""
+    from mapexplore.floorplan import load_floorplan
+    from mapexplore.floorplan.generate import contact_sheet
+
+    g = df[(df.entrant == entrant) & (df.family == family)]
+    worst = g.sort_values(["map_completeness", "trajectory_length_m"], ascending=[True, False])
+    plans = []
+    for name in worst.floorplan.head(n):  # a generated plan's name is FAMILY-SPLIT-INDEX
+        fam, split, index = str(name).rsplit("-", 2)
+        plans.append(load_floorplan(f"gen:{fam}/{split}/{index}"))
+    path = out / f"worst_{entrant.replace(':', '_')}_{family}.png"
+    contact_sheet(plans, path, columns=4, cell=220)
+    return path
+
+
+def _markdown(table: pd.DataFrame) -> str:
+    cols = list(table.columns)
+    fmt = lambda v: f"{v:.3g}" if isinstance(v, float) else str(v)  # noqa: E731
+    lines = ["| " + " | ".join(cols) + " |", "|" + " --- |" * len(cols)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in table.itertuples(False)]
+    return "\n".join(lines) + "\n"
+
+
+def write(root: Path, out: Path) -> pd.DataFrame:
+    """Everything of the module docstring, from sweep ``root`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    df = load(root)
+    table = leaderboard(df)
+    table.to_csv(out / "leaderboard.csv", index=False, quoting=csv.QUOTE_MINIMAL)
+    (out / "leaderboard.md").write_text(_markdown(table))
+    failures(df).to_csv(out / "failures.csv", index=False)
+    for family in sorted(df.family.dropna().unique()):
+        coverage(root, df, family, out)
+        for entrant in sorted(df.entrant.unique()):
+            worst_sheet(df, entrant, family, out)
+    return table
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m mapexplore.analysis.leaderboard",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("sweep", type=Path, help="the sweep directory of +experiment=unseen_plans")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    try:
+        table = write(args.sweep, args.out)
+    except NoRunsError as exc:
+        sys.exit(f"error: {exc}")
+    print(_markdown(table))
+
+
+if __name__ == "__main__":
+    main()
