@@ -1,0 +1,75 @@
+"""The unseen-plans benchmark: its plan sets, T rule, noisy sensing, smoke sweep and leaderboard."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+import pytest
+from conftest import run_app
+from hydra import compose, initialize_config_dir
+
+from mapexplore.__main__ import CONFIG_PATH
+
+
+def cfg(*overrides):
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+def test_a_generated_plan_set_and_t_from_the_free_area():
+    from mapexplore.evaluation import MIN_EPISODE_STEPS, episode_steps, eval_plans
+    from mapexplore.floorplan import load_floorplan
+
+    c = cfg("eval.generated_family=dungeon", "eval.generated_count=3", "eval.plans=[maze]",
+            "eval.steps_per_m2=10")  # fmt: skip
+    assert eval_plans(c) == [
+        "maze",
+        "gen:dungeon/test/0",
+        "gen:dungeon/test/1",
+        "gen:dungeon/test/2",
+    ]
+    plan = load_floorplan("gen:dungeon/test/1")
+    assert episode_steps(c, plan) == max(MIN_EPISODE_STEPS, math.ceil(10 * plan.free_area_m2))
+
+
+def test_noisy_sensing_makes_two_test_episodes_differ():
+    from mapexplore.evaluation import evaluate_on
+    from mapexplore.policies import FrontierSource  # a deterministic policy
+
+    c = cfg("algo=frontier", "env.lidar.noise_std=0.015", "eval.repeats=2", "eval.gif=none",
+            "budget.max_steps=80")  # fmt: skip
+    episodes = evaluate_on(c, FrontierSource(), eval_set="final").episodes
+    assert len(episodes) == 2
+    assert (episodes[0].poses.shape != episodes[1].poses.shape) or (
+        abs(episodes[0].poses - episodes[1].poses).max() > 1e-6
+    )
+    quiet = cfg("algo=frontier", "eval.repeats=2", "eval.gif=none", "budget.max_steps=80")
+    same = evaluate_on(quiet, FrontierSource(), eval_set="final").episodes
+    assert (same[0].poses == same[1].poses).all()  # without noise, one episode twice
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("unseen") / "sweep"
+    proc = run_app("+experiment=unseen_plans_smoke", f"hydra.sweep.dir={out}", "-m", timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out
+
+
+def test_the_benchmark_smoke_sweep_and_its_leaderboard(smoke, tmp_path):
+    from mapexplore.analysis.leaderboard import REFERENCE, write
+
+    table = write(smoke, tmp_path)
+    assert set(table.entrant) == {"nearest_frontier", "frontier", "wall_follower"}
+    assert set(table.family) == {"rooms", "dungeon"} and (table.plans == 3).all()
+    ref = table[table.entrant == REFERENCE]
+    assert (ref.success_rate == 1.0).all() and ref.path_ratio.isna().all()
+    utility = table[table.entrant == "frontier"]
+    assert (utility.paired_plans == 3).all()
+    assert (utility.ratio_ci_low <= utility.path_ratio).all()
+    assert (utility.path_ratio <= utility.ratio_ci_high).all()
+    fails = pd.read_csv(tmp_path / "failures.csv")
+    assert set(fails.entrant) <= {"wall_follower"}  # the floor is the one that fails
+    for name in ("leaderboard.md", "coverage_rooms.png", "worst_wall_follower_dungeon.png"):
+        assert (tmp_path / name).is_file(), name
