@@ -14,7 +14,8 @@ steps â€” the full ``make_env`` with the default curiosity reward and features â
 ``train_env_steps_per_s_1``, ``train_env_robot_steps_per_s_16`` and ``_64``, their ratios to
 the simulator with mapping (``train_env_ratio_*``, taken within the run) and
 ``us_per_env_step_transforms_*``: the microseconds each transform adds to an env step.
-``machine`` is the host line of :func:`mapexplore.host.describe`. With ``--train``:
+``generate_ms_per_plan_*`` time the plan generator. ``machine`` is the host line of
+:func:`mapexplore.host.describe`. With ``--train``:
 ``ddpg_updates_per_s`` (thesis DDPG, batch 64) and ``train_wall_s_per_10k_frames`` of a real
 training run.
 """
@@ -128,6 +129,20 @@ def transform_times(env, steps: int = 300) -> dict[str, float]:
     for t in leaves(env.transform):
         del t._step  # the class's method again
     return {k: round(v / steps * 1e6, 1) for k, v in sorted(spent.items(), key=lambda x: -x[1])}
+
+
+def generator_times(count: int = 50) -> dict[str, float]:
+    """Milliseconds per generated plan of each family (validation and rasterisation of the
+    free area included), over plans 0 .. count - 1 of the test split."""
+    from mapexplore.floorplan.generate import FAMILIES, generate
+
+    out = {}
+    for family in FAMILIES:
+        t0 = time.perf_counter()
+        for i in range(count):
+            generate(family, "test", i)
+        out[f"generate_ms_per_plan_{family}"] = round((time.perf_counter() - t0) / count * 1e3, 2)
+    return out
 
 
 def _best(measure, repeat: int) -> tuple[float, float]:
@@ -288,6 +303,7 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     result["us_per_env_step_transforms_1"] = transform_times(train1)
     result["us_per_env_step_transforms_16"] = transform_times(train16, max(steps // 16, 20))
     result["us_per_robot_step"] = component_times(plan)
+    result.update(generator_times())
     result["machine"] = describe()
     result["torch"] = torch.__version__
     return result

@@ -121,6 +121,7 @@ def test_benchmark_prints_json_line():
                 "train_env_robot_steps_per_s_16", "train_env_robot_steps_per_s_64"):  # fmt: skip
         assert result[key] > 0, key
     assert set(result["us_per_robot_step"]) == {"physics", "lidar", "mapping"}
+    assert result["generate_ms_per_plan_rooms"] > 0 and result["generate_ms_per_plan_dungeon"] > 0
     # the training env is the simulator with mapping plus transforms: slower, never faster
     assert 0 < result["train_env_ratio_1"] < 1.5 and 0 < result["train_env_ratio_16"] < 1.5
     assert {"Reward", "EpisodeMetrics", "Features"} <= set(result["us_per_env_step_transforms_1"])

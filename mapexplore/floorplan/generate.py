@@ -149,22 +149,16 @@ def _rooms(rng, p: GenParams) -> tuple[list, list]:
 def _boundary_walls(free: np.ndarray, res: float) -> list[list[float]]:
     """Axis-aligned wall segments along every edge between free and solid cells, merged
     into maximal runs."""
-    walls = []
     padded = np.pad(free, 1)
-    for axis in (0, 1):
-        diff = (
-            padded[1:, 1:-1] != padded[:-1, 1:-1]
-            if axis == 0
-            else (padded[1:-1, 1:] != padded[1:-1, :-1])
-        )
-        edges = diff if axis == 0 else diff.T
-        for line in range(edges.shape[0]):
-            run = np.flatnonzero(np.diff(np.concatenate([[0], edges[line].view(np.int8), [0]])))
-            for s, e in zip(run[::2], run[1::2], strict=True):
-                if axis == 0:  # a horizontal edge below row ``line``
-                    walls.append([s * res, line * res, e * res, line * res])
-                else:
-                    walls.append([line * res, s * res, line * res, e * res])
+    walls = []
+    horizontal = padded[1:, 1:-1] != padded[:-1, 1:-1]  # (rows + 1, cols): edge below row r
+    vertical = (padded[1:-1, 1:] != padded[1:-1, :-1]).T  # (cols + 1, rows): edge left of col c
+    for edges, is_h in ((horizontal, True), (vertical, False)):
+        d = np.diff(np.pad(edges, ((0, 0), (1, 1))).astype(np.int8), axis=1)
+        (lines, s), (_, e) = np.nonzero(d == 1), np.nonzero(d == -1)  # paired in order
+        lo, hi, at = s * res, e * res, lines * res
+        cols = (lo, at, hi, at) if is_h else (at, lo, at, hi)
+        walls += np.stack(cols, axis=1).tolist()
     return walls
 
 
@@ -227,10 +221,8 @@ def _component_of(free: np.ndarray, rect, res: float) -> np.ndarray:
 # --------------------------------------------------------------------------- validation
 def _connected(plan: FloorPlan) -> bool:
     """One enclosed free region (the walls are closed, and no room is cut off)."""
-    labels, count = ndimage.label(~plan.wall_mask)
-    border = set(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]).tolist())
-    inner = [lab for lab in range(1, count + 1) if lab not in border]
-    return len(inner) == 1
+    _, count, border = plan.regions
+    return count - len(set(border.tolist()) - {0}) == 1
 
 
 def check(plan: FloorPlan, low: float, high: float) -> str | None:
@@ -255,7 +247,7 @@ def generate(
     family: str, split: str = "train", index: int = 0, params: GenParams | None = None
 ) -> FloorPlan:
     """The plan ``index`` of ``family``'s ``split``: the same arguments, the same walls."""
-    from mapexplore.floorplan.importers import auto_starts
+    from mapexplore.floorplan.importers import starts_in
 
     if family not in FAMILIES:
         raise FloorPlanError(f"unknown plan family {family!r}; families: {', '.join(FAMILIES)}")
@@ -274,14 +266,17 @@ def generate(
         if check(probe, *AREA[family]) is not None:
             continue
         try:
-            starts = auto_starts(arr, T, 1, int(rng.integers(2**31)), source=name)
+            start = starts_in(probe, 1, int(rng.integers(2**31)))[0]
         except FloorPlanError:
             continue
-        start = starts[0]
+        start = Start("start", start.x, start.y, start.yaw)
         meta = {"family": family, "split": split, "index": index, "attempt": attempt,
                 "params": asdict(params), "layout_hash": layout_hash(arr)}  # fmt: skip
-        return FloorPlan(name, arr, (Start("start", start.x, start.y, start.yaw),), T, name,
-                         meta=meta).validate()  # fmt: skip
+        plan = FloorPlan(name, arr, (start,), T, name, meta=meta)
+        # the same rasters; and, the free space being one region, the same free area
+        for key in ("grid", "wall_mask", "clearance", "wall_rectangles", "regions", "free_mask"):
+            plan.__dict__[key] = probe.__dict__[key]
+        return plan.validate()
     raise FloorPlanError(f"{name}: no valid draw in {MAX_ATTEMPTS} attempts")
 
 

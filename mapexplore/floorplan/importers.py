@@ -239,22 +239,28 @@ def auto_starts(
     resolution: float = 0.05,
     source: str = "<memory>",
 ) -> tuple[Start, ...]:
-    """Pick ``n`` well-spread free poses in the largest enclosed region, from the seed.
+    """Pick ``n`` well-spread free poses in the largest enclosed region, from the seed
+    (:func:`starts_in` of the plan the walls draw)."""
+    probe = FloorPlan("probe", walls, (), thickness, source, resolution)
+    return starts_in(probe, n, seed, radius)
+
+
+def starts_in(plan: FloorPlan, n: int, seed: int, radius: float = DEFAULT_ROBOT_RADIUS):
+    """``n`` well-spread free poses in ``plan``'s largest enclosed region, from the seed.
 
     The first pose is drawn uniformly among cells with enough clearance; each next one is the
     candidate farthest from those already chosen (ties broken by the seeded draw order).
+    Only the plan's walls and raster are read (not its starts).
     """
-    probe = FloorPlan("probe", walls, (), thickness, source, resolution)
-    grid = probe.grid
-    labels, count = ndimage.label(~probe.wall_mask)
-    border = set(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]).tolist())
+    source, resolution, grid = plan.source, plan.resolution, plan.grid
+    labels, count, border = plan.regions
+    border = set(border.tolist())
     sizes = ndimage.sum_labels(np.ones_like(labels), labels, index=np.arange(1, count + 1))
     inner = [(size, lab) for lab, size in enumerate(sizes, start=1) if lab not in border]
     if not inner:
         raise FloorPlanError(f"{source}: no enclosed free space; the outer wall is open")
     region = labels == max(inner)[1]
-    clearance = ndimage.distance_transform_edt(~probe.wall_mask) * resolution
-    ok = region & (clearance >= radius + AUTO_START_MARGIN + resolution)
+    ok = region & (plan.clearance >= radius + AUTO_START_MARGIN + resolution)
     rows, cols = np.nonzero(ok)
     if len(rows) == 0:
         raise FloorPlanError(f"{source}: no free pose with enough clearance for the robot")
@@ -275,4 +281,4 @@ def auto_starts(
     )
 
 
-__all__ = ["auto_starts", "builtin_names", "load_floorplan"]
+__all__ = ["auto_starts", "builtin_names", "load_floorplan", "starts_in"]

@@ -192,11 +192,17 @@ class FloorPlan:
         _ = self.free_mask  # raises on leaks and empty space
         return self
 
+    @cached_property
+    def regions(self) -> tuple[np.ndarray, int, np.ndarray]:
+        """The open space's 4-connected regions: ``(labels, count, border labels)``; a
+        region with a border label leaks out of the drawing."""
+        labels, count = ndimage.label(~self.wall_mask)
+        border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+        return labels, count, border
+
     def _flood_free(self) -> np.ndarray:
         src = self.source
-        open_space = ~self.wall_mask
-        labels, _ = ndimage.label(open_space)  # 4-connectivity by default
-        border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+        labels, _, border = self.regions
         keep = set()
         for s in self.starts:
             row, col = self.grid.world_to_cell(s.x, s.y)
