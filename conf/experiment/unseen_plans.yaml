@@ -10,6 +10,7 @@ defaults:
   - override /algo: nearest_frontier
 study: unseen_plans
 mode: eval
+resume: true                 # a killed job starts clean when the sweep runs again
 env:
   lidar:
     max_range: 3.5
