@@ -406,3 +406,22 @@ def test_agents_mappers_and_policy_sources_follow_their_protocols(maze):
 
     explorer = FrontierExplorer(maze.grid, 0.105, 0.22, 2.84)
     assert isinstance(explorer, StoppingPolicy)
+
+
+def test_roll_back_keeps_the_scalar_lines_a_checkpoint_recorded(tmp_path):
+    """Lines logged after the checkpoint go, also those of its own step (final scalars) and a
+    line cut off by the kill; episode rows past the checkpoint's counts go too."""
+    from mapexplore.run.recorder import RunDir
+
+    run = RunDir(tmp_path)
+    scalars = tmp_path / "logs" / "scalars" / "eval"
+    scalars.mkdir(parents=True)
+    (scalars / "map_completeness.csv").write_text("200,0.3\n400,0.31\n")
+    counts = run.scalar_lines()
+    assert counts == {"logs/scalars/eval/map_completeness.csv": 2}
+    with open(scalars / "map_completeness.csv", "a") as f:
+        f.write("400,0.5\n60")  # after the checkpoint, at its step, then a cut-off line
+    writer = run.episodes(["crashed"], "maze", ["entrance"], 0)
+    run.roll_back(writer, {"train": 0, "eval": 0}, 400, counts)
+    writer.close()
+    assert (scalars / "map_completeness.csv").read_text() == "200,0.3\n400,0.31\n"

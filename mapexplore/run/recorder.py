@@ -236,14 +236,32 @@ class RunDir:
         buffer.loads(self.path / checkpoint["replay"])
 
     # ------------------------------------------------------------------ rolling back
-    def roll_back(self, writer: EpisodeWriter, episodes: dict[str, int], frames: int) -> None:
+    def scalar_lines(self) -> dict[str, int]:
+        """Lines in each scalar log file now (a checkpoint records them)."""
+        logs = self.path / "logs"
+        return {
+            str(p.relative_to(self.path)): len(p.read_text().splitlines())
+            for p in logs.glob("**/scalars/**/*.csv")
+        }
+
+    def roll_back(
+        self,
+        writer: EpisodeWriter,
+        episodes: dict[str, int],
+        frames: int,
+        scalar_lines: dict[str, int] | None = None,
+    ) -> None:
         """Drop what was written after a checkpoint: episode rows past ``episodes``, their
-        poses, and scalar log entries past ``frames``."""
+        poses, and the scalar log lines past ``scalar_lines`` (the counts the checkpoint
+        recorded; without them, the lines of steps past ``frames``)."""
         writer.truncate(episodes)
         self._keep_poses(episodes.get("eval", 0))
         for csv_path in (self.path / "logs").glob("**/scalars/**/*.csv"):
             lines = csv_path.read_text().splitlines(keepends=True)
-            kept = [ln for ln in lines if ln.strip() and int(float(ln.split(",")[0])) <= frames]
+            if scalar_lines is not None:
+                kept = lines[: scalar_lines.get(str(csv_path.relative_to(self.path)), 0)]
+            else:
+                kept = [ln for ln in lines if ln.strip() and int(float(ln.split(",")[0])) <= frames]
             csv_path.write_text("".join(kept))
 
     def _keep_poses(self, eval_episodes: int) -> None:

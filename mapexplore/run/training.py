@@ -235,7 +235,9 @@ class TrainingRun:
             p.eval_env = load_snapshot(ckpt["eval_env_state"])
         self.state.load_state_dict(ckpt["run_state"])
         self._trained_before = self.state.train_time_s
-        self.run.roll_back(self.writer, self.state.episodes, self.state.frames)
+        self.run.roll_back(
+            self.writer, self.state.episodes, self.state.frames, ckpt.get("scalar_lines")
+        )
         log.info(
             "resumed %s at frame %d (%d train episodes)",
             self.run.path / "latest.pt",
@@ -264,6 +266,7 @@ class TrainingRun:
             "run_state": s.state_dict(),
             "env_state": collector.snapshot() if collector is not None else None,
             "eval_env_state": dump_snapshot(self.parts.eval_env),
+            "scalar_lines": self.run.scalar_lines(),
         }
         self.run.save_checkpoint("latest.pt", payload, replay=self.parts.buffer)
 
