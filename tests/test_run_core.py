@@ -8,7 +8,6 @@ import errno
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -39,18 +38,6 @@ def _refused(proc, *phrases: str) -> str:
     return text
 
 
-def _kill_after_checkpoint(out: Path, *args: str) -> None:
-    cmd = [sys.executable, "-m", "mapexplore", *SMOKE, f"hydra.run.dir={out}", *args]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 300
-    while time.time() < deadline and not (out / "latest.pt").is_file():
-        time.sleep(0.1)
-    time.sleep(1.0)  # past the checkpoint: rows and scalars the resume must roll back
-    proc.kill()
-    proc.wait()
-    assert (out / "latest.pt").is_file() and not (out / "summary.json").is_file()
-
-
 @pytest.fixture(scope="module")
 def whole(tmp_path_factory):
     """An uninterrupted run of the budget the kill tests use."""
@@ -62,34 +49,70 @@ def whole(tmp_path_factory):
 LONG = ("budget.frames=1200", "budget.eval_every=200", "resume=true")
 
 
-def test_a_run_killed_mid_episode_resumes_to_the_rows_of_a_run_never_killed(tmp_path, whole):
-    """The checkpoint holds the env, its robots mid-episode and every RNG: the resumed run
-    writes exactly the rows, summary counts and scalars of the uninterrupted one."""
-    out = tmp_path / "run"
-    _kill_after_checkpoint(out, *LONG)
+def _killed_at(out: Path, frames: int):
+    """Run ``LONG`` into ``out``, killed (SIGKILL) right after its checkpoint at ``frames``;
+    then resume it."""
+    import os
+
+    env = {**os.environ, "MAPEXPLORE_KILL_AFTER_CHECKPOINT": str(frames)}
+    killed = run_app(*SMOKE, f"hydra.run.dir={out}", *LONG, env=env)
+    assert killed.returncode == -9, killed.stderr[-2000:]
+    assert (out / "latest.pt").is_file() and not (out / "summary.json").is_file()
     done = _app(out, *LONG)
     _ok(done)
-    assert "resumed" in done.stderr + done.stdout
+    assert f"at frame {frames}" in done.stderr + done.stdout
+    return out
+
+
+def _scalar_steps(run: Path) -> dict[str, list[str]]:
+    return {
+        str(p.relative_to(run)): [line.split(",")[0] for line in p.read_text().split()]
+        for p in (run / "logs").glob("**/scalars/**/*.csv")
+    }
+
+
+def test_a_run_killed_between_episodes_resumes_to_the_rows_of_a_run_never_killed(tmp_path, whole):
+    """At 400 frames every robot has just ended an episode (T = 100, four robots): the
+    resumed run writes exactly the rows, summary counts, losses and scalars of the run that
+    was never killed."""
+    out = _killed_at(tmp_path / "run", 400)
     assert _rows(out) == _rows(whole)
     mine, theirs = (json.loads((d / "summary.json").read_text()) for d in (out, whole))
     assert mine["train_episodes"] == theirs["train_episodes"] > 0
     assert mine["final_losses"] and mine["final_losses"] == theirs["final_losses"]
-    for path in (whole / "logs").glob("**/scalars/**/*.csv"):
-        steps = [line.split(",")[0] for line in (out / path.relative_to(whole)).read_text().split()]
-        assert steps == [line.split(",")[0] for line in path.read_text().split()], path.name
-        assert len(steps) == len(set(steps)), path.name  # no step twice
+    assert _scalar_steps(out) == _scalar_steps(whole)
+
+
+def test_a_run_killed_mid_episode_goes_on_with_its_episodes(tmp_path, whole):
+    """At 200 frames the robots are mid-episode: they go on from where they were (pymunk
+    does not pickle its contact cache, so the physics after the checkpoint can differ by
+    millimetres), and no row is lost or doubled."""
+    out = _killed_at(tmp_path / "run", 200)
+    rows, ref = _rows(out), _rows(whole)
+    before = [r for r in ref if int(r["env_steps"]) <= 200]
+    assert rows[: len(before)] == before  # what came before the checkpoint stays
+    for phase in ("train", "eval"):  # continuous, unique, as many as the uninterrupted run
+        mine = [int(r["episode"]) for r in rows if r["phase"] == phase]
+        assert (
+            mine
+            == list(range(len(mine)))
+            == [int(r["episode"]) for r in ref if r["phase"] == phase]
+        )
+    assert [r["env_steps"] for r in rows] == [r["env_steps"] for r in ref]
+    mine, theirs = (json.loads((d / "summary.json").read_text()) for d in (out, whole))
+    assert mine["train_episodes"] == theirs["train_episodes"] and mine["frames"] == theirs["frames"]
+    steps = _scalar_steps(out)
+    assert steps == _scalar_steps(whole)  # each step logged once, none lost
 
 
 def test_a_sweep_job_killed_after_its_first_checkpoint_ends_with_its_episodes(tmp_path, whole):
     sweep = tmp_path / "sweep"
+    import os
+
     cmd = [sys.executable, "-m", "mapexplore", *SMOKE, *LONG, f"hydra.sweep.dir={sweep}", "-m"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 300
-    while time.time() < deadline and not list(sweep.glob("*/latest.pt")):
-        time.sleep(0.1)
-    time.sleep(1.0)
-    proc.kill()
-    proc.wait()
+    env = {**os.environ, "MAPEXPLORE_KILL_AFTER_CHECKPOINT": "200"}
+    killed = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, env=env)
+    assert killed.returncode == -9 and list(sweep.glob("*/latest.pt")), killed.stderr[-2000:]
     rerun = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     with open(sweep / "sweep_index.csv") as f:

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import io
 import logging
+import os
 import pickle
 import random
+import signal
 import time
 import weakref
 from dataclasses import dataclass
@@ -35,6 +37,10 @@ from mapexplore.run.recorder import Claim, RunDir, close_logger, log_scalars
 from mapexplore.run.state import RunState
 
 log = logging.getLogger("mapexplore.train")
+
+#: Environment variable: kill the process (SIGKILL) right after the full checkpoint at this
+#: frame count, so that tests of resuming stop a run at a known point.
+KILL_AFTER_CHECKPOINT = "MAPEXPLORE_KILL_AFTER_CHECKPOINT"
 
 #: What a transition keeps in the replay buffer.
 KEEP = (
@@ -269,6 +275,8 @@ class TrainingRun:
             "scalar_lines": self.run.scalar_lines(),
         }
         self.run.save_checkpoint("latest.pt", payload, replay=self.parts.buffer)
+        if os.environ.get(KILL_AFTER_CHECKPOINT) == str(s.frames):  # tests of resuming
+            os.kill(os.getpid(), signal.SIGKILL)
 
     def _train_time(self) -> float:
         if self.state.phase != "train":

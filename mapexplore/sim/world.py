@@ -280,6 +280,10 @@ class World:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        # pymunk does not pickle its contact cache: contacts open at the snapshot begin again
+        # on the next step, so they are counted afresh
+        self._open = [0] * self.n
+        self._touching = set()
         self._native_order()
 
     def _native_order(self) -> None:
