@@ -265,7 +265,12 @@ def test_tables_and_figures_keep_runs_of_different_settings_apart(tree, tmp_path
         "ddpg_curiosity (maze, curiosity_k=0.4)",
         "ddpg_curiosity (maze, curiosity_k=1.2)",
     ]
-    # the start modes of random_start, and the one-setting tree of the other tests
+
+
+def test_start_modes_per_plan_settings_and_added_terms_split_or_not_as_they_should(tree, tmp_path):
+    """The start modes of random_start split the tables; the one-setting tree of the other
+    tests does not; a setting that only follows the group adds nothing; an added reward term
+    splits, its absence weighing 0."""
     other = tmp_path / "starts"
     for start, c in (("first", 0.9), ("uniform", 0.6)):
         rows = [_episode("train", 0, 100, 0.5, 0), _episode("eval", 0, 100, c, 0, eval_set="final")]

@@ -292,7 +292,7 @@ def test_identity_ignores_options_at_their_neutral_value():
 
 
 def _functions():
-    for path in sorted((ROOT / "mapexplore").rglob("*.py")):
+    for path in sorted([*(ROOT / "mapexplore").rglob("*.py"), *(ROOT / "tests").rglob("*.py")]):
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
@@ -301,6 +301,7 @@ def _functions():
 
 
 def test_no_function_is_longer_than_80_lines():
+    """In the package and the tests, numba kernels aside."""
     long = [
         f"{p.relative_to(ROOT)}:{n.lineno} {n.name} ({n.end_lineno - n.lineno + 1} lines)"
         for p, n, numba in _functions()
