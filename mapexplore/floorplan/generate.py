@@ -30,6 +30,7 @@ from scipy import ndimage
 
 from mapexplore.errors import FloorPlanError
 from mapexplore.floorplan.model import DEFAULT_WALL_THICKNESS, FloorPlan, Start
+from mapexplore.floorplan.starts import starts_in
 
 SPLITS = ("train", "val", "test")
 FAMILIES = ("rooms", "dungeon")
@@ -247,8 +248,6 @@ def generate(
     family: str, split: str = "train", index: int = 0, params: GenParams | None = None
 ) -> FloorPlan:
     """The plan ``index`` of ``family``'s ``split``: the same arguments, the same walls."""
-    from mapexplore.floorplan.importers import starts_in
-
     if family not in FAMILIES:
         raise FloorPlanError(f"unknown plan family {family!r}; families: {', '.join(FAMILIES)}")
     if split not in SPLITS:
