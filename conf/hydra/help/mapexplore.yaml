@@ -23,10 +23,12 @@ template: |
     rollout  drive a scripted wall-avoider through the plan: map, trajectory, GIF
 
   Main groups (GROUP=OPTION; conf/GROUP/*.yaml):
-    algo     ddpg (default), ddpg_thesis, dqn, drqn, frontier
+    algo     ddpg (default), ddpg_thesis, dqn, drqn; not trained: frontier, nearest_frontier,
+             wall_follower
     reward   curiosity (default), oracle, infogain, baseline
     budget   short (default), smoke, thesis, thesis_176k
     slam     ground_truth (default), odometry, rbpf
     logger   csv (default), wandb (offline), none
-    +experiment=  reward_comparison, generalization, random_start, ddpg_vs_drqn, k_tuning, smoke
+    +experiment=  reward_comparison, generalization, random_start, ddpg_vs_drqn, k_tuning, smoke,
+                  unseen_plans, unseen_plans_smoke
   ${hydra.help.footer}
