@@ -202,6 +202,7 @@ def test_mp4(tmp_path, maze):
         assert sum(1 for _ in reader) == 6
 
 
+@pytest.mark.slow
 def test_benchmark_training_figures():
     proc = subprocess.run(
         [sys.executable, "-m", "mapexplore.benchmark", "--train-only", "--train-frames", "1200"],

@@ -129,7 +129,11 @@ def test_mapper_seam_and_diagnostics():
     assert m.memory_bytes() == 2 * 5 * plan.grid.width * plan.grid.height * 6
 
 
-@pytest.mark.parametrize("reward", ["baseline", "oracle", "infogain", "curiosity"])
+@pytest.mark.parametrize(
+    "reward",
+    [pytest.param(r, marks=pytest.mark.slow) for r in ("baseline", "oracle", "infogain")]
+    + ["curiosity"],
+)  # one reward by default, every reward with the slow tests
 def test_training_smoke_with_rbpf(tmp_path, reward):
     out = tmp_path / "run"
     proc = run_app(

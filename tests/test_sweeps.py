@@ -149,7 +149,9 @@ def test_killed_sweep_rerun_finishes_only_what_was_missing(tmp_path):
         assert [int(e["episode"]) for e in eps] == list(range(len(eps)))  # no gap, no repeat
 
 
-@pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
+@pytest.mark.parametrize(
+    "launcher", ["joblib", pytest.param("submitit_local", marks=pytest.mark.slow)]
+)
 def test_parallel_launchers_run_a_sweep(tmp_path, launcher):
     proc = run_app(
         "+experiment=smoke",

@@ -436,6 +436,7 @@ def test_eval_a_checkpoint_on_a_plan_it_was_not_trained_on(tmp_path):
     assert "mode=eval needs checkpoint=PATH" in missing.stderr + missing.stdout
 
 
+@pytest.mark.slow
 def test_reuse_training_gives_the_rows_of_a_job_that_trained_itself(tmp_path):
     """``reuse_training`` takes a finished run trained with the same config and evaluates
     only ``eval.plans``: every row equals what a job that trained itself writes."""

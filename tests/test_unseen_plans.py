@@ -57,6 +57,7 @@ def smoke(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow  # CI runs it with the slow tests
 def test_the_benchmark_smoke_sweep_and_its_leaderboard(smoke, tmp_path):
     from mapexplore.analysis.leaderboard import REFERENCE, write
 
