@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
 import sys
@@ -97,7 +98,7 @@ def _single(cfg: DictConfig, out_dir: Path, overrides: list[str]) -> None:
             _drop_empty(out_dir)
         sys.exit(2)
     except OSError as exc:
-        if exc.errno == 28:  # ENOSPC
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT):
             log.error("the disk is full: %s", exc)
             sys.exit(2)
         raise

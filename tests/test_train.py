@@ -544,7 +544,7 @@ def test_repeat_checks_a_recorded_run_on_this_machine(tmp_path):
         assert bad.returncode == 2 and message in bad.stderr, bad.stderr[-2000:]
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "frontier"])
+@pytest.mark.parametrize("algo", ["ddpg", "frontier", "wall_follower"])
 def test_train_then_evaluate_transfer_in_one_job(tmp_path, algo):
     out = _train(tmp_path, f"algo={algo}", "eval.plans=[apartment2]", "eval.starts=all")
     rows = _rows(out)
@@ -557,8 +557,9 @@ def test_train_then_evaluate_transfer_in_one_job(tmp_path, algo):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["transfer"]["apartment2"]["episodes"] == 4
     assert (out / "eval_summary.csv").is_file()
-    if algo == "frontier":
+    if algo != "ddpg":  # scripted explorers: nothing trained, only tested
         assert not any(r["phase"] == "train" for r in rows) and summary["frames"] == 0
+        assert summary["algo"] == algo
 
 
 #: maze's start room (conf: mapexplore/floorplan/plans/maze.yaml): x < 2.0 m, y < 2.5 m

@@ -28,9 +28,8 @@ def job_identity(cfg: DictConfig) -> dict:
 
 def evaluate_run(cfg: DictConfig, out_dir: Path, asked_algo: str | None = None) -> dict:
     """``mode=eval`` into ``out_dir``; returns the summary (``summary.json``)."""
-    from mapexplore.envs.factory import find_transform, make_env
+    from mapexplore.envs.factory import make_env
     from mapexplore.policies import load_source
-    from mapexplore.rewards import Reward
 
     source, info, frames = load_source(cfg, asked_algo)
     run = RunDir(out_dir)
@@ -41,9 +40,7 @@ def evaluate_run(cfg: DictConfig, out_dir: Path, asked_algo: str | None = None) 
     if "checkpoint" in info:
         log.info("evaluating the %s agent of %s", info["algo"], info["checkpoint"])
     probe = make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=0)
-    plan = probe.base_env.plan
-    terms = list(find_transform(probe, Reward).terms)
-    writer = run.episodes(terms, plan.name, [s.name for s in plan.starts], int(cfg.seed))
+    writer = run.episodes_for(probe, int(cfg.seed))
     rows = []
     for name in eval_plans(cfg) or [str(cfg.env.floorplan)]:
         result = evaluate_on(cfg, source, plan=name, eval_set="final")

@@ -1,7 +1,7 @@
 """``mode=train``: train the configured agent, test it, return the summary.
 
 A training job is one of three: a :class:`~mapexplore.run.training.TrainingRun`; for
-``algo=frontier`` (nothing to learn) the thesis's final test and any ``eval.plans``; or, with
+a scripted explorer (nothing to learn) the thesis's final test and any ``eval.plans``; or, with
 ``reuse_training``, the training of a finished run with the same training identity and only
 ``eval.plans`` tested.
 """
@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from mapexplore.errors import CheckpointError, ConfigError
 from mapexplore.evaluation import eval_plans, evaluate_on, per_plan
 from mapexplore.jobs.report import final_report
+from mapexplore.policies import SCRIPTED
 from mapexplore.run.identity import describe_difference, differing_keys, training_identity
 from mapexplore.run.recorder import RunDir
 
@@ -37,8 +38,8 @@ def train(cfg: DictConfig, out_dir: Path) -> dict:
     if claim.status == "finished":
         log.info("%s already finished; nothing to resume", out_dir)
         return claim.summary
-    if cfg.algo.name == "frontier":
-        summary = frontier_job(cfg, run)
+    if cfg.algo.name in SCRIPTED:
+        summary = scripted_job(cfg, run)
     elif (source := _reusable(cfg, out_dir)) is not None:
         summary = reused_job(cfg, run, source)
     else:
@@ -96,9 +97,8 @@ def reused_job(cfg: DictConfig, run: RunDir, source: Path) -> dict:
     would have written had it trained itself (same seed, same policy)."""
     import json
 
-    from mapexplore.envs.factory import find_transform, make_env
+    from mapexplore.envs.factory import make_env
     from mapexplore.policies import load_source
-    from mapexplore.rewards import Reward
 
     log.info("reusing the training of %s (same training config)", source)
     for path in sorted(source.iterdir()):
@@ -111,9 +111,7 @@ def reused_job(cfg: DictConfig, run: RunDir, source: Path) -> dict:
         OmegaConf.merge(cfg, {"checkpoint": str(run.path / "latest.pt")})
     )
     probe = make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=0)
-    plan = probe.base_env.plan
-    terms = list(find_transform(probe, Reward).terms)
-    writer = run.episodes(terms, plan.name, [s.name for s in plan.starts], int(cfg.seed))
+    writer = run.episodes_for(probe, int(cfg.seed))
     run.roll_back(writer, {ph: sum(r["phase"] == ph for r in kept) for ph in writer.count}, frames)
     transfer = test_plans(cfg, policy, run, writer, frames, info["algo"])
     summary.update(transfer=per_plan(transfer), reused_training=str(source))
@@ -133,26 +131,24 @@ def test_plans(cfg: DictConfig, source, run: RunDir, writer, frames: int, algo: 
     return rows
 
 
-def frontier_job(cfg: DictConfig, run: RunDir) -> dict:
-    """``algo=frontier`` in a training job: the thesis's final test (training start,
-    ``budget.eval_episodes``) plus any ``eval.plans``, so sweeps can mix it with agents."""
-    from mapexplore.envs.factory import find_transform
+def scripted_job(cfg: DictConfig, run: RunDir) -> dict:
+    """A scripted explorer (``algo=frontier``, ``nearest_frontier``, ``wall_follower``) in a
+    training job: nothing to learn, so the thesis's final test (training start,
+    ``budget.eval_episodes``) plus any ``eval.plans``, and sweeps can mix it with agents."""
     from mapexplore.evaluation import mean_of
-    from mapexplore.policies import FrontierSource
-    from mapexplore.rewards import Reward
+    from mapexplore.policies import SCRIPTED
 
-    source = FrontierSource()
+    name = str(cfg.algo.name)
+    source = SCRIPTED[name]()
     thesis = OmegaConf.merge(cfg, {"eval": {"starts": None, "repeats": None}})
     env, _ = source.make(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), 0)
-    plan = env.base_env.plan
-    terms = list(find_transform(env, Reward).terms)
-    writer = run.episodes(terms, plan.name, [s.name for s in plan.starts], int(cfg.seed))
+    writer = run.episodes_for(env, int(cfg.seed))
     final = evaluate_on(thesis, source, plan=str(cfg.env.floorplan), eval_set="final")
     rows = run.record_evaluation(final, writer, 0, str(cfg.eval.gif))
-    transfer = test_plans(cfg, source, run, writer, 0, "frontier")
+    transfer = test_plans(cfg, source, run, writer, 0, name)
     summary = {
-        "algo": "frontier",
-        "floorplan": plan.name,
+        "algo": name,
+        "floorplan": env.base_env.plan.name,
         "frames": 0,
         "train_episodes": 0,
         "train_time_s": 0.0,

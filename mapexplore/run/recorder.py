@@ -171,6 +171,15 @@ class RunDir:
         """The run's :class:`EpisodeWriter` for ``episodes.csv``."""
         return EpisodeWriter(self.path / "episodes.csv", term_names, plan, starts, seed)
 
+    def episodes_for(self, env, seed: int):
+        """:meth:`episodes` for ``env``'s plan, starts and reward terms."""
+        from mapexplore.envs.factory import find_transform
+        from mapexplore.rewards import Reward
+
+        plan = env.base_env.plan
+        terms = list(find_transform(env, Reward).terms)
+        return self.episodes(terms, plan.name, [s.name for s in plan.starts], seed)
+
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, name: str, payload: dict, replay=None) -> None:
         """Write checkpoint ``name`` atomically; with ``replay`` (a replay buffer) also dump

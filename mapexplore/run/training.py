@@ -216,13 +216,7 @@ class TrainingRun:
         random.seed(self.seed)
         self.parts = make_parts(cfg, self.seed, pick_device(str(cfg.device)))
         self.state = RunState(next_eval=int(self.budget.eval_every))
-        plan = self.parts.env.base_env.plan
-        self.plan = plan
-        from mapexplore.envs.factory import find_transform
-        from mapexplore.rewards import Reward
-
-        terms = list(find_transform(self.parts.env, Reward).terms)
-        self.writer = run.episodes(terms, plan.name, [s.name for s in plan.starts], self.seed)
+        self.writer = run.episodes_for(self.parts.env, self.seed)
         self.logger = run.make_logger(OmegaConf.to_container(cfg.logger, resolve=True))
         self.stop_after = self.budget.stop_after_successes
         self.checkpoint = claim.checkpoint
@@ -468,7 +462,7 @@ class TrainingRun:
         s = self.state
         return {
             "algo": self.parts.name,
-            "floorplan": self.plan.name,
+            "floorplan": self.parts.env.base_env.plan.name,
             "frames": s.frames,
             "stopped_at_convergence": s.converged,
             "train_episodes": self.writer.count["train"],
