@@ -14,6 +14,9 @@ steps â€” the full ``make_env`` with the default curiosity reward and features â
 ``train_env_steps_per_s_1``, ``train_env_robot_steps_per_s_16`` and ``_64``, their ratios to
 the simulator with mapping (``train_env_ratio_*``, taken within the run) and
 ``us_per_env_step_transforms_*``: the microseconds each transform adds to an env step.
+``mixed_plans_robot_steps_per_s_16`` and ``_64`` time the training env with each robot
+drawing its own plan (16 generated ``rooms`` plans), ``mixed_plans_ratio_*`` against the
+same batch in one plan, over the same plans (:func:`mixed_plan_figures`).
 ``generate_ms_per_plan_*`` time the plan generator. ``machine`` is the host line of
 :func:`mapexplore.host.describe`. With ``--train``:
 ``ddpg_updates_per_s`` (thesis DDPG, batch 64) and ``train_wall_s_per_10k_frames`` of a real
@@ -23,6 +26,7 @@ training run.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import subprocess
@@ -91,19 +95,52 @@ def component_times(plan_name: str = "apartment", reps: int = 300) -> dict[str, 
     return {k: round(v / reps * 1e6, 1) for k, v in out.items()}
 
 
-def training_env(plan: str, num_envs: int | None):
-    """The env training steps: the full :func:`~mapexplore.envs.factory.make_env` of the
-    default config (curiosity reward, the thesis's features) on ``plan``."""
+@functools.cache
+def _default_config():
     from hydra import compose, initialize_config_dir
 
     from mapexplore.__main__ import CONFIG_PATH
     from mapexplore.config import register_resolvers
-    from mapexplore.envs.factory import make_env
 
     register_resolvers()
     with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
-        cfg = compose("config", overrides=[f"env.floorplan={plan}"])
+        return compose("config")
+
+
+def training_env(plan: str | list[str], num_envs: int | None):
+    """The env training steps: the full :func:`~mapexplore.envs.factory.make_env` of the
+    default config (curiosity reward, the thesis's features) on ``plan`` (any plan source)."""
+    from omegaconf import OmegaConf
+
+    from mapexplore.envs.factory import make_env
+
+    cfg = OmegaConf.merge(_default_config(), {"env": {"floorplan": plan}})
     return make_env(cfg, num_envs=num_envs)
+
+
+#: The plans of the mixed-plans figures: the first 16 test plans of the ``rooms`` family.
+MIXED_PLANS = [f"gen:rooms/test/{i}" for i in range(16)]
+
+
+def mixed_plan_figures(steps: int, repeat: int) -> dict:
+    """``mixed_plans_robot_steps_per_s_{16,64}``: a training env whose robots each draw their
+    own plan from :data:`MIXED_PLANS`, and ``mixed_plans_ratio_*``: that rate over the rate
+    of the same batch in one plan, over the same plans (the harmonic mean of the 16 one-plan
+    rates: the rate of spending equal time on each), taken within the run."""
+
+    def rate(env, n: int) -> tuple[float, float]:
+        return _best(lambda: n * steps_per_second(env, max(steps // n, 10)), repeat)
+
+    out = {}
+    for n in (16, 64):
+        best, median = rate(training_env(MIXED_PLANS, n), n)
+        out[f"mixed_plans_robot_steps_per_s_{n}"] = best
+        out[f"mixed_plans_robot_steps_per_s_{n}_median"] = median
+        rates = [rate(training_env(p, n), n)[0] for p in MIXED_PLANS]
+        one = len(rates) / sum(1.0 / r for r in rates)
+        out[f"one_plan_robot_steps_per_s_{n}"] = round(one, 1)
+        out[f"mixed_plans_ratio_{n}"] = round(best / one, 3)
+    return out
 
 
 def transform_times(env, steps: int = 300) -> dict[str, float]:
@@ -303,6 +340,7 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     result["us_per_env_step_transforms_1"] = transform_times(train1)
     result["us_per_env_step_transforms_16"] = transform_times(train16, max(steps // 16, 20))
     result["us_per_robot_step"] = component_times(plan)
+    result.update(mixed_plan_figures(steps, repeat))
     result.update(generator_times())
     result["machine"] = describe()
     result["torch"] = torch.__version__

@@ -70,6 +70,7 @@ class EpisodeResult:
         completeness: Map completeness at each of those poses.
         traj: Every step (with the SLAM map) where a file needs them: the best episode's,
             or all with ``gif="all"``; else ``None``.
+        plan: The plan it ran in (the env's source may draw a plan per episode).
     """
 
     last: object
@@ -78,6 +79,7 @@ class EpisodeResult:
     completeness: list[float]
     traj: object | None = None
     row: dict | None = None  # set when the recorder writes it
+    plan: object | None = None
 
     @property
     def score(self) -> tuple[float, float]:
@@ -89,10 +91,10 @@ class EpisodeResult:
 
 @dataclass
 class Evaluation:
-    """The episodes of one policy on one plan.
+    """The episodes of one policy on one plan, or on the plans a source drew.
 
     Args:
-        plan: The floor plan they ran on.
+        plan: The floor plan they ran on (the first episode's, for a source that varies).
         eval_set: ``periodic``, ``final`` or ``transfer``.
         tag: Suffix of this evaluation's map and GIF files (``""`` on the training plan).
         files: Whether the recorder writes poses, the best map and GIFs (not for periodic
@@ -104,6 +106,7 @@ class Evaluation:
     tag: str = ""
     files: bool = True
     episodes: list[EpisodeResult] = field(default_factory=list)
+    source: object | None = None
 
     def best_episode(self) -> EpisodeResult | None:
         kept = [e for e in self.episodes if e.traj is not None]
@@ -124,7 +127,8 @@ def evaluate(
 
     from mapexplore.envs.factory import find_transform
 
-    result = Evaluation(env.base_env.plan, eval_set, tag, files=keep != "none")
+    base = env.base_env
+    result = Evaluation(base.plan, eval_set, tag, files=keep != "none", source=base.source)
     max_steps = int(find_transform(env, StepCounter).max_steps)
     if isinstance(policy, torch.nn.Module):
         policy.eval()
@@ -134,7 +138,9 @@ def evaluate(
             poses = torch.cat([traj["true_pose"][:1], traj["next", "true_pose"]]).numpy()
             comp = torch.cat([traj["map_completeness"][:1], traj["next", "map_completeness"]])
             last = traj[-1:].exclude(("next", "slam_map"), "slam_map")
-            ep = EpisodeResult(last, reason, poses, comp.reshape(-1).tolist())
+            ep = EpisodeResult(last, reason, poses, comp.reshape(-1).tolist(), plan=base.plan)
+            if not result.episodes:
+                result.plan = base.plan  # a source that varies drew it at the reset
             best = result.best_episode()
             if keep == "all" or (keep == "best" and (best is None or ep.score > best.score)):
                 ep.traj = traj
@@ -171,24 +177,50 @@ def eval_schedule(cfg: DictConfig, plan) -> tuple[str | list[str], int]:
     return starts, count * int(repeats)
 
 
-def evaluate_on(cfg: DictConfig, source, plan: str | None = None, eval_set: str = "transfer"):
+def evaluate_on(cfg: DictConfig, source, plan=None, eval_set: str = "transfer"):
     """Evaluate a policy source on ``plan`` (default ``env.floorplan``) from ``eval.starts``
-    x ``eval.repeats``; returns the :class:`Evaluation`."""
-    from mapexplore.floorplan import load_floorplan
+    x ``eval.repeats``; returns the :class:`Evaluation`. A many-plan source (a list,
+    directory, glob or ``gen:FAMILY/SPLIT``) gives each episode a plan it draws, seeded."""
+    from mapexplore.floorplan.sources import open_source
 
-    plan = str(plan or cfg.env.floorplan)
-    floorplan = load_floorplan(plan)
-    starts, episodes = eval_schedule(cfg, floorplan)
-    changes = {"env": {"num_envs": None, "floorplan": plan, "start": starts}}
-    if cfg.eval.steps_per_m2 is not None:  # T scaled to the plan's free area
-        changes["episode"] = {"max_steps": episode_steps(cfg, floorplan)}
-    single = OmegaConf.merge(cfg, changes)
+    spec = cfg.env.floorplan if plan is None else plan
+    spec = (
+        [str(p) for p in spec] if OmegaConf.is_list(spec) or isinstance(spec, list) else str(spec)
+    )
+    plans = open_source(spec)
+    if plans.varies:
+        starts, episodes = _varying_schedule(cfg)
+        changes = {"env": {"num_envs": None, "floorplan": spec, "start": starts}}
+    else:
+        floorplan = plans.plan
+        starts, episodes = eval_schedule(cfg, floorplan)
+        changes = {"env": {"num_envs": None, "floorplan": spec, "start": starts}}
+        if cfg.eval.steps_per_m2 is not None:  # T scaled to the plan's free area
+            changes["episode"] = {"max_steps": episode_steps(cfg, floorplan)}
+    single = OmegaConf.merge(cfg, {"env": {"floorplan": None}}, changes)
     seed = int(cfg.seed) + 10_000
     env, policy = source.make(single, seed)
     env.set_seed(seed)
-    tag = "" if plan == str(cfg.env.floorplan) else f"_{env.base_env.plan.name}"
+    tag = "" if spec == _spec(cfg.env.floorplan) else f"_{env.base_env.source.name}"
     keep = "all" if str(cfg.eval.gif) == "all" else "best"
     return evaluate(policy, env, episodes, eval_set=eval_set, keep=keep, tag=tag)
+
+
+def _spec(floorplan) -> str | list[str]:
+    return [str(p) for p in floorplan] if OmegaConf.is_list(floorplan) else str(floorplan)
+
+
+def _varying_schedule(cfg: DictConfig) -> tuple[str, int]:
+    """``(env.start, episodes)`` on a source that draws a plan per episode: a start mode (the
+    plans' start names differ), ``eval.repeats`` (default ``budget.eval_episodes``) episodes."""
+    starts = cfg.eval.starts if cfg.eval.starts is not None else cfg.env.start
+    if OmegaConf.is_list(starts) or str(starts) not in START_MODES:
+        raise ConfigError(
+            f"eval.starts: {starts!r} on plans drawn per episode; use one of "
+            f"{', '.join(START_MODES)}"
+        )
+    repeats = cfg.eval.repeats if cfg.eval.repeats is not None else cfg.budget.eval_episodes
+    return str(starts), int(repeats)
 
 
 #: The fewest steps an episode gets when T follows the free area (``eval.steps_per_m2``).

@@ -50,15 +50,28 @@ class EpisodeWriter:
         floorplan: Plan name written in every row.
         start_names: Start names indexed by the env's ``start_id``.
         seed: Run seed written in every row.
+        source: The env's plan source; when its plans vary, each row names the plan its
+            ``plan_id`` says (:meth:`PlanSource.describe`) and that plan's start.
+
+    Training rows and test rows each have their plan: :meth:`set_plan` changes the test's.
     """
 
     def __init__(
-        self, path: Path, term_names: list[str], floorplan: str, start_names: list[str], seed: int
+        self,
+        path: Path,
+        term_names: list[str],
+        floorplan: str,
+        start_names: list[str],
+        seed: int,
+        source=None,
     ) -> None:
         self.path = Path(path)
         self.columns = [*BASE_COLUMNS, *(f"reward_{t}" for t in term_names), *TAIL_COLUMNS]
-        self.term_names, self.floorplan = list(term_names), floorplan
-        self.start_names, self.seed = list(start_names), seed
+        self.term_names, self.seed = list(term_names), seed
+        varying = source if source is not None and source.varies else None
+        self._plans = {
+            phase: (floorplan, list(start_names), varying) for phase in ("train", "eval")
+        }
         self.t0 = time.time()
         self.count = {"train": 0, "eval": 0}
         self.eval_set = "final"  # what the next eval rows are (set by the evaluation)
@@ -89,12 +102,19 @@ class EpisodeWriter:
         self._file = open(self.path, "a", newline="")
         self._csv = csv.DictWriter(self._file, fieldnames=self.columns)
 
-    def set_plan(self, floorplan: str, start_names: list[str]) -> None:
-        """Rows from now on are measured on ``floorplan`` (transfer evaluation)."""
-        self.floorplan, self.start_names = floorplan, list(start_names)
+    def set_plan(self, floorplan: str, start_names: list[str], source=None) -> None:
+        """Test rows from now on are measured on ``floorplan`` (or, for a ``source`` whose
+        plans vary, on the plan each row's ``plan_id`` names)."""
+        varying = source if source is not None and source.varies else None
+        self._plans["eval"] = (floorplan, list(start_names), varying)
 
-    def start_name(self, start_id: int) -> str:
-        return self.start_names[start_id] if 0 <= start_id < len(self.start_names) else "random"
+    def plan_of(self, phase: str, step: TensorDictBase) -> tuple[str, str]:
+        """The plan and start names of the episode that ``step`` ended."""
+        floorplan, starts, source = self._plans[phase]
+        if source is not None:
+            floorplan, starts = source.describe(int(step.get("plan_id").item()))
+        start_id = int(step.get("start_id").item())
+        return floorplan, starts[start_id] if 0 <= start_id < len(starts) else "random"
 
     def write_finished(
         self, data: TensorDictBase, phase: str, env_steps: int, end_reason: str | None = None
@@ -111,6 +131,7 @@ class EpisodeWriter:
         rows = []
         for i in range(nxt.shape[0]):
             ep = nxt[i].get("episode")
+            floorplan, start = self.plan_of(phase, nxt[i])
             success = bool(ep["success"].item())
             row = {
                 "phase": phase,
@@ -127,8 +148,8 @@ class EpisodeWriter:
                 "crash_steps": int(ep["crash_steps"].item()),
                 "trajectory_length_m": round(float(ep["trajectory_length_m"].item()), 4),
                 "actions": int(ep["actions"].item()),
-                "floorplan": self.floorplan,
-                "start": self.start_name(int(nxt[i].get("start_id").item())),
+                "floorplan": floorplan,
+                "start": start,
                 "seed": self.seed,
                 "wall_time_s": round(time.time() - self.t0, 2),
                 "eval_set": self.eval_set if phase == "eval" else "",

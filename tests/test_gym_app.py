@@ -118,7 +118,9 @@ def test_benchmark_prints_json_line():
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     for key in ("steps_per_s_1", "robot_steps_per_s_16", "serial_robot_steps_per_s_16",
                 "robot_steps_per_s_64", "train_env_steps_per_s_1",
-                "train_env_robot_steps_per_s_16", "train_env_robot_steps_per_s_64"):  # fmt: skip
+                "train_env_robot_steps_per_s_16", "train_env_robot_steps_per_s_64",
+                "mixed_plans_robot_steps_per_s_16", "mixed_plans_robot_steps_per_s_64",
+                "one_plan_robot_steps_per_s_16", "mixed_plans_ratio_64"):  # fmt: skip
         assert result[key] > 0, key
     assert set(result["us_per_robot_step"]) == {"physics", "lidar", "mapping"}
     assert result["generate_ms_per_plan_rooms"] > 0 and result["generate_ms_per_plan_dungeon"] > 0

@@ -2,7 +2,7 @@
 # The unseen-plans benchmark: every entrant on the first 100 test plans of each generated
 # family (mapexplore/floorplan/generate.py), one seeded start each, with the TurtleBot3
 # LDS-01's 3.5 m range and range noise (σ = 0.015 m: its datasheet's ±15 mm accuracy up to
-# 0.5 m, about 1-2 % beyond), T = 10 control steps (2 s) per m² of free area, at least 100.
+# 0.5 m, about 1-2 % beyond), T = 25 control steps (5 s) per m² of free area, at least 100.
 #   python -m mapexplore +experiment=unseen_plans -m
 #   python -m mapexplore +experiment=unseen_plans algo=wall_follower eval.generated_family=rooms
 # A checkpoint is an entrant too: add checkpoint=PATH (its algo is read from it).
@@ -22,7 +22,7 @@ eval:
   starts: first
   repeats: 1
   gif: none
-  steps_per_m2: 10
+  steps_per_m2: 25
 hydra:
   sweeper:
     params:

@@ -22,8 +22,9 @@ One decision cycle:
    the spot when the heading error exceeds ``rotate_threshold``.
 
 The plan is recomputed every ``planner_every`` steps and whenever the goal is reached or the
-path runs into a newly seen wall. A goal whose path length has not improved by
-``min_progress`` within ``progress_timeout`` steps is blacklisted. When no reachable
+path runs into a newly seen wall. A goal is blacklisted when, for ``progress_timeout`` steps,
+its path length has not shrunk by ``min_progress`` and the map has not grown by
+``min_new_area`` m² (a frontier that recedes down a corridor is progress). When no reachable
 frontier remains the explorer stops and :attr:`FrontierExplorer.finished` is set, which the
 evaluation records as ``end_reason = no_frontier``.
 """
@@ -59,6 +60,7 @@ class FrontierParams:
     gain_scale: float = 1.0
     progress_timeout: int = 50
     min_progress: float = 0.05
+    min_new_area: float = 0.1
     planner_every: int = 5
     inflation_margin: float = 0.04
     wall_clearance: float = 0.35
@@ -127,6 +129,7 @@ class _Plan:
     path: np.ndarray  # (k, 2) world xy
     best_distance: float
     last_progress_step: int
+    known_cells: int = 0  # of the map when progress was last made
 
 
 @dataclass
@@ -257,6 +260,7 @@ class FrontierExplorer:
                 if moved < p.blacklist_radius:  # the same target: keep its progress clock
                     new.best_distance = old.best_distance
                     new.last_progress_step = old.last_progress_step
+                    new.known_cells = old.known_cells
             self._plan = new
         plan = self._plan
         if plan is None:
@@ -264,8 +268,13 @@ class FrontierExplorer:
             self.goal_xy, self.path_xy = None, np.zeros((0, 2))
             return np.zeros(2)
         remaining = _remaining(plan.path, x, y)
-        if plan.best_distance - remaining >= p.min_progress:
+        known = int(np.count_nonzero(ternary != UNKNOWN))
+        new_area = (known - plan.known_cells) * self.grid.resolution**2
+        # progress: nearer the goal, or new map (a frontier that recedes as the robot drives
+        # down a corridor longer than the lidar's range stays "the same" goal)
+        if plan.best_distance - remaining >= p.min_progress or new_area >= p.min_new_area:
             plan.best_distance, plan.last_progress_step = remaining, self._step
+            plan.known_cells = known
         elif self._step - plan.last_progress_step > p.progress_timeout:
             self.blacklist.append(tuple(self._xy(*plan.goal)))
             self._plan = None

@@ -35,9 +35,10 @@ def sweep_dir(study: str | None, budget: str | None) -> str:
 
 
 def sweep_subdir(study: str | None, num: int, override_dirname: str) -> str:
-    """A study's job directory is named by its overrides (stable when the grid changes); an
-    ad-hoc sweep's by its job number."""
-    return override_dirname or "default" if study else str(num)
+    """A study's job directory is named by its overrides (stable when the grid changes; a
+    ``/`` in a value, as in a checkpoint's path, becomes ``_``); an ad-hoc sweep's by its job
+    number."""
+    return (override_dirname.replace("/", "_") or "default") if study else str(num)
 
 
 def register_resolvers(schema: bool = True) -> None:

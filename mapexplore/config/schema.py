@@ -113,7 +113,7 @@ class BudgetConfig:
 class EnvConfig:
     """The simulated robot, its sensors and the floor plan."""
 
-    floorplan: str = "maze"
+    floorplan: Any = "maze"  # a plan, or a list, directory, glob or gen:FAMILY/SPLIT source
     start: Any = "first"
     num_envs: Optional[int] = ranged(None, at_least(1), "robots of a batched env")
     robot: RobotSchema = field(default_factory=RobotSchema)

@@ -22,17 +22,19 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from mapexplore.floorplan.model import FloorPlan
+from mapexplore.floorplan.sources import PlanSource, open_source
 from mapexplore.sensors.lidar import Lidar, LidarParams
 from mapexplore.sensors.odometry import Odometry, OdometryParams
 from mapexplore.sim.world import ControllerParams, RobotParams, World, WorldParams
 
 #: Keys written by the env.
-SCAN, ODOM_POSE, TRUE_POSE, CONTACT, START_ID = (
+SCAN, ODOM_POSE, TRUE_POSE, CONTACT, START_ID, PLAN_ID = (
     "scan",
     "odom_pose",
     "true_pose",
     "contact",
     "start_id",
+    "plan_id",
 )
 
 
@@ -106,38 +108,88 @@ class StartSampler:
 class RobotBatch:
     """The simulation core shared by the TorchRL and the Gymnasium envs, in numpy.
 
-    Physics, lidar, odometry and start selection for ``n`` robots; no torch, no mapping.
+    Physics, lidar, odometry, plan and start selection for ``n`` robots; no torch, no mapping.
+    With a many-plan source (:mod:`mapexplore.floorplan.sources`) each robot draws its own
+    plan at each of its resets, before its start.
 
     Args:
-        plan: The floor plan.
+        plan: The floor plan, or a plan source.
         n: Number of robots.
         sim: Physical parameters.
         start: Start selection, see :class:`StartSampler`.
-        seed: Seed of the generator used for noise and random starts.
+        seed: Seed of the generator used for noise, plan draws and random starts.
     """
 
+    #: Start samplers kept for the plans of a list source (a generated plan's is rebuilt).
+    SAMPLER_CACHE = 512
+
     def __init__(
-        self, plan: FloorPlan, n: int, sim: SimParams, start: str | list[str], seed: int | None
+        self,
+        plan: FloorPlan | PlanSource,
+        n: int,
+        sim: SimParams,
+        start: str | list[str],
+        seed: int | None,
     ) -> None:
-        self.plan, self.n, self.sim = plan, n, sim
-        self.world = World(plan, n, sim.robot, sim.controller, sim.world)
-        self.lidar = Lidar(plan.wall_edges, sim.lidar)
-        self.odometry = Odometry(n, sim.odometry)
-        self.starts = StartSampler(plan, start, sim.robot.radius)
-        self.start_names = [""] * n
+        self.source = open_source(plan)
+        self.n, self.sim, self.start = n, sim, start
         self.rng = np.random.default_rng(seed)
+        self._samplers: dict[str, StartSampler] = {}
+        first = [self.source.draw(self.rng) for _ in range(n if self.source.varies else 1)]
+        self.plan_ids = np.array([pid for pid, _ in first] * (1 if self.source.varies else n))
+        if self.source.varies:
+            self.plans = [plan for _, plan in first]
+            self.world = World(self.plans, n, sim.robot, sim.controller, sim.world)
+            self.lidar = Lidar([p.wall_edges for p in self.plans], sim.lidar)
+        else:
+            self.plans = [first[0][1]] * n
+            self.world = World(self.plans[0], n, sim.robot, sim.controller, sim.world)
+            self.lidar = Lidar(self.plans[0].wall_edges, sim.lidar)
+        self.samplers = [self._sampler(p) for p in self.plans]
+        self.odometry = Odometry(n, sim.odometry)
+        self.start_names = [""] * n
+
+    @property
+    def plan(self) -> FloorPlan:
+        """Robot 0's plan (with one plan for every robot, that plan)."""
+        return self.plans[0]
+
+    @property
+    def starts(self) -> StartSampler:
+        """Robot 0's start sampler."""
+        return self.samplers[0]
+
+    def _sampler(self, plan: FloorPlan) -> StartSampler:
+        sampler = self._samplers.get(plan.name)
+        if sampler is None or sampler.plan is not plan:
+            if len(self._samplers) >= self.SAMPLER_CACHE:
+                self._samplers.clear()
+            sampler = StartSampler(plan, self.start, self.sim.robot.radius)
+            self._samplers[plan.name] = sampler
+        return sampler
 
     def seed(self, seed: int | None) -> None:
-        """Reseed noise and start selection: the same seed gives the same episodes."""
+        """Reseed noise, plan draws and start selection: the same seed, the same episodes."""
         self.rng = np.random.default_rng(seed)
-        self.starts.restart()
+        for sampler in self._samplers.values():
+            sampler.restart()
+
+    def _redraw(self, i: int) -> None:
+        self.plan_ids[i], plan = self.source.draw(self.rng)
+        self.plans[i] = plan
+        self.world.set_plan(i, plan)
+        self.lidar.assign(i, plan.wall_edges)
+        self.samplers[i] = self._sampler(plan)
 
     def reset(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Place robots ``idx`` at new starts; return ``(scan, odom, true)`` of all robots."""
+        """Place robots ``idx`` at new starts (in new plans, for a many-plan source); return
+        ``(scan, odom, true)`` of all robots."""
         if len(idx):
             poses = np.empty((len(idx), 3))
             for j, i in enumerate(idx):
-                poses[j], self.start_names[i] = self.starts.sample(self.rng)
+                if self.source.varies:
+                    self._redraw(int(i))
+                poses[j], self.start_names[i] = self.samplers[i].sample(self.rng)
             self.world.place(idx, poses)
             self.odometry.reset(idx, poses)
         true = self.world.poses()
@@ -156,13 +208,14 @@ class ExploreEnv(EnvBase):
 
     Observations: ``scan`` (num_beams ranges, metres), ``odom_pose`` (x, y, yaw from
     odometry), ``true_pose`` (for metrics only), ``contact`` (touched a wall during the step),
-    ``start_id`` (index into ``plan.starts`` of the episode's start, -1 for a random pose).
+    ``start_id`` (index into the plan's starts of the episode's start, -1 for a random pose),
+    ``plan_id`` (the episode's plan, named by ``source.describe(plan_id)``).
     Action: ``(v, ω)`` setpoint, bounded by the robot's limits. The reward is zero: rewards
     are transforms (:mod:`mapexplore.rewards`). The env never ends an episode by itself;
     episode rules are transforms too.
 
     Args:
-        plan: The floor plan.
+        plan: The floor plan, or a plan source (each robot its own plan, redrawn at its resets).
         num_envs: ``None`` for one robot with ``batch_size=[]``, else the batch size.
         sim: Physical parameters.
         start: Start selection, see :class:`StartSampler`.
@@ -172,7 +225,7 @@ class ExploreEnv(EnvBase):
 
     def __init__(
         self,
-        plan: FloorPlan,
+        plan: FloorPlan | PlanSource,
         num_envs: int | None = None,
         sim: SimParams | None = None,
         start: str | list[str] = "all",
@@ -181,12 +234,27 @@ class ExploreEnv(EnvBase):
     ) -> None:
         batch = torch.Size([]) if num_envs is None else torch.Size([num_envs])
         super().__init__(device=device, batch_size=batch)
-        self.plan = plan
         self.sim = sim or SimParams()
         self.n = 1 if num_envs is None else int(num_envs)
         self.robots = RobotBatch(plan, self.n, self.sim, start, seed)
         self._start_ids = np.full(self.n, -1, dtype=np.int64)
         self._make_specs()
+
+    @property
+    def source(self) -> PlanSource:
+        """Where the robots' plans come from."""
+        return self.robots.source
+
+    @property
+    def plan(self) -> FloorPlan:
+        """Robot 0's current plan; with one plan for every robot, that plan. Every plan of the
+        env shares its raster (``plan.grid``)."""
+        return self.robots.plan
+
+    @property
+    def plans(self) -> list[FloorPlan]:
+        """Each robot's current plan."""
+        return self.robots.plans
 
     @property
     def start_names(self) -> list[str]:
@@ -204,6 +272,7 @@ class ExploreEnv(EnvBase):
                 TRUE_POSE: Unbounded((*b, 3), dtype=torch.float32),
                 CONTACT: Binary(n=1, shape=(*b, 1), dtype=torch.bool),
                 START_ID: Unbounded((*b, 1), dtype=torch.int64),
+                PLAN_ID: Unbounded((*b, 1), dtype=torch.int64),
             },
             shape=b,
         )
@@ -224,8 +293,9 @@ class ExploreEnv(EnvBase):
         if tensordict is not None and "_reset" in tensordict.keys():
             idx = np.nonzero(tensordict.get("_reset").reshape(self.n).cpu().numpy())[0]
         scan, odom, true = self.robots.reset(idx)
+        robots = self.robots
         for i in idx:
-            self._start_ids[i] = self.robots.starts.index(self.robots.start_names[i])
+            self._start_ids[i] = robots.samplers[i].index(robots.start_names[i])
         return self._pack(scan, odom, true, np.zeros(self.n, dtype=bool), None)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -250,6 +320,7 @@ class ExploreEnv(EnvBase):
             TRUE_POSE: as_t(true.astype(np.float32).reshape(*b, 3)),
             CONTACT: as_t(contact.reshape(*b, 1)),
             START_ID: as_t(self._start_ids.reshape(*b, 1).copy()),
+            PLAN_ID: as_t(self.robots.plan_ids.reshape(*b, 1).copy()),
             "done": as_t(np.zeros((*b, 1), dtype=bool)),
             "terminated": as_t(np.zeros((*b, 1), dtype=bool)),
         }

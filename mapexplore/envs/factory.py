@@ -11,8 +11,8 @@ from torchrl.envs import TransformedEnv
 from mapexplore.envs.explore import ExploreEnv, SimParams
 from mapexplore.envs.transforms import MappingTransform
 from mapexplore.errors import ConfigError
-from mapexplore.floorplan.importers import load_floorplan
 from mapexplore.floorplan.model import FloorPlan
+from mapexplore.floorplan.sources import PlanSource, open_source
 from mapexplore.sensors.lidar import LidarParams
 from mapexplore.sensors.odometry import OdometryParams
 from mapexplore.sim.world import ControllerParams, RobotParams, WorldParams
@@ -45,7 +45,7 @@ def make_sim_params(cfg: Mapping[str, Any]) -> SimParams:
 
 
 def make_base_env(
-    plan: FloorPlan | str,
+    plan: FloorPlan | PlanSource | str | list[str],
     *,
     num_envs: int | None = None,
     sim: SimParams | None = None,
@@ -58,11 +58,11 @@ def make_base_env(
     device: str = "cpu",
 ) -> TransformedEnv:
     """The simulator with its mapping transform: raw sensors plus SLAM pose, completeness and
-    entropy. Later transforms (features, rewards, episode rules) go on top."""
+    entropy. Later transforms (features, rewards, episode rules) go on top. ``plan`` is
+    anything ``env.floorplan`` may be (:func:`~mapexplore.floorplan.sources.open_source`)."""
     sim = sim or SimParams()
-    if isinstance(plan, str):
-        plan = load_floorplan(plan, seed=seed, robot_radius=sim.robot.radius)
-    base = ExploreEnv(plan, num_envs=num_envs, sim=sim, start=start, seed=seed, device=device)
+    source = open_source(plan, seed=seed, robot_radius=sim.robot.radius)
+    base = ExploreEnv(source, num_envs=num_envs, sim=sim, start=start, seed=seed, device=device)
     mapping = MappingTransform(mapper, emit_map, local_map_size, local_map_stride)
     return TransformedEnv(base, mapping)
 
@@ -102,7 +102,7 @@ def make_env(
     max_steps = int(ep.max_steps)
     env.append_transform(StepCounter(max_steps=max_steps))
     env.append_transform(E.MapCompletion(float(ep.completeness_threshold), float(ep.l_min)))
-    env.append_transform(_features(cfg, sim, env.base_env.plan))
+    env.append_transform(_features(cfg, sim, env.base_env.source.bounds))
     env.append_transform(reward)
     env.append_transform(E.EpisodeMetrics(list(reward.terms)))
     return env
@@ -123,7 +123,7 @@ def _make_reward(spec):
         raise ConfigError(f"reward: {cause}") from exc
 
 
-def _features(cfg, sim: SimParams, plan: FloorPlan):
+def _features(cfg, sim: SimParams, bounds: tuple[float, float, float, float]):
     """The ``features.parts`` and their concatenation into ``observation``, in one transform."""
     from mapexplore.envs import features as F
 
@@ -137,7 +137,7 @@ def _features(cfg, sim: SimParams, plan: FloorPlan):
     threshold, max_steps = float(ep.completeness_threshold), int(ep.max_steps)
     makers = {
         "lidar": lambda: F.LidarDownsample(int(feat.lidar_beams), sim.lidar.max_range),
-        "pose": lambda: F.PoseFeature(plan),
+        "pose": lambda: F.PoseFeature(bounds),
         "prev_action": lambda: F.PreviousAction(sim.robot.action_low, sim.robot.action_high),
         "completeness_remaining": lambda: F.CompletenessRemaining(threshold),
         "steps_remaining": lambda: F.StepsRemaining(max_steps),

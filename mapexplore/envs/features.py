@@ -76,13 +76,16 @@ class LidarDownsample(_Feature):
 
 
 class PoseFeature(_Feature):
-    """SLAM pose as ``[x, y]`` scaled to [-1, 1] over the plan's bounds and ``yaw / π``."""
+    """SLAM pose as ``[x, y]`` scaled to [-1, 1] over the plan's bounds and ``yaw / π``.
+
+    ``bounds`` ``(xmin, ymin, xmax, ymax)`` are the plan's, or, for robots with their own
+    plans, the union of the source's (:attr:`PlanSource.bounds`)."""
 
     size = 3
 
-    def __init__(self, plan: FloorPlan) -> None:
+    def __init__(self, bounds: tuple[float, float, float, float] | FloorPlan) -> None:
         super().__init__(POSE)
-        xmin, ymin, xmax, ymax = plan.bounds
+        xmin, ymin, xmax, ymax = bounds.bounds if isinstance(bounds, FloorPlan) else bounds
         self.centre = torch.tensor([(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0])
         self.half = torch.tensor([(xmax - xmin) / 2, (ymax - ymin) / 2, math.pi])
 

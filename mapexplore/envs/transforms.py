@@ -118,6 +118,8 @@ class MappingTransform(Transform):
             env = self._env
             lidar: LidarParams = env.sim.lidar
             self._mapper = self.mapper_factory(plan=env.plan, n=env.n, lidar=lidar)
+            if env.source.varies:
+                self._mapper.use_plans(env.plans)
         return self._mapper
 
     def _batch(self, td: TensorDictBase) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -162,6 +164,9 @@ class MappingTransform(Transform):
         if tensordict is not None and "_reset" in tensordict.keys():
             idx = np.nonzero(tensordict.get("_reset").reshape(m.n).cpu().numpy())[0]
         if len(idx):
+            env = self._env
+            if env.source.varies:  # the robots reset have new plans
+                m.use_plans([env.plans[i] for i in idx], idx)
             scan, odom, true = self._batch(tensordict_reset)
             m.reset(idx, scan[idx], odom[idx], true[idx])
         return self._write(tensordict_reset)

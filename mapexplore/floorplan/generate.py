@@ -241,6 +241,9 @@ def check(plan: FloorPlan, low: float, high: float) -> str | None:
 
 
 AREA = {"rooms": (20.0, 150.0), "dungeon": (30.0, 80.0)}
+#: The largest wall coordinates ``(x, y)`` a family draws (every plan starts at the origin):
+#: the frame of a ``gen:FAMILY/SPLIT`` source.
+EXTENT = {"rooms": (13.0, 11.5), "dungeon": (18.0, 18.0)}
 BUILD = {"rooms": _rooms, "dungeon": _dungeon}
 
 

@@ -98,7 +98,7 @@ def _generated(key: str) -> FloorPlan:
     if len(parts) != 3 or not parts[2].isdigit():
         raise FloorPlanError(
             f"{key}: a generated plan is gen:FAMILY/SPLIT/INDEX, e.g. gen:rooms/test/17 "
-            "(a fresh plan at every reset, gen:FAMILY/SPLIT, needs per-robot plans)"
+            "(or gen:FAMILY/SPLIT for a fresh plan at every reset, in env.floorplan)"
         )
     return generate(parts[0], parts[1], int(parts[2]))
 

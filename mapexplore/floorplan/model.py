@@ -14,7 +14,7 @@ drawing and is rejected.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -162,6 +162,32 @@ class FloorPlan:
     def clearance(self) -> np.ndarray:
         """Distance in metres from each free cell centre to the nearest wall cell."""
         return ndimage.distance_transform_edt(~self.wall_mask) * self.resolution
+
+    def in_frame(self, frame: GridSpec) -> FloorPlan:
+        """This plan on the larger raster ``frame`` (same lattice and resolution): the same
+        walls and starts, its masks padded. Plans of one many-plan source share a frame."""
+        own = self.grid
+        col = round((own.origin_x - frame.origin_x) / self.resolution)
+        row = round((own.origin_y - frame.origin_y) / self.resolution)
+        if (
+            abs(frame.resolution - self.resolution) > 1e-12
+            or abs(frame.origin_x + col * self.resolution - own.origin_x) > 1e-6
+            or abs(frame.origin_y + row * self.resolution - own.origin_y) > 1e-6
+            or not (0 <= col and col + own.width <= frame.width)
+            or not (0 <= row and row + own.height <= frame.height)
+        ):
+            raise FloorPlanError(f"{self.source}: the plan does not fit the source's frame {frame}")
+        if own == frame:
+            return self
+        out = replace(self)
+        for key, fill in (("wall_mask", False), ("free_mask", False), ("clearance", 0.0)):
+            src = getattr(self, key)
+            padded = np.full(frame.shape, fill, dtype=src.dtype)
+            padded[row : row + own.height, col : col + own.width] = src
+            out.__dict__[key] = padded
+        out.__dict__["grid"] = frame
+        out.__dict__["wall_rectangles"] = self.wall_rectangles
+        return out
 
     # -------------------------------------------------------------- validation
     def validate(self, robot_radius: float = DEFAULT_ROBOT_RADIUS) -> FloorPlan:

@@ -42,7 +42,7 @@ def evaluate_run(cfg: DictConfig, out_dir: Path, asked_algo: str | None = None) 
     probe = make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=0)
     writer = run.episodes_for(probe, int(cfg.seed))
     rows = []
-    for name in eval_plans(cfg) or [str(cfg.env.floorplan)]:
+    for name in eval_plans(cfg) or [None]:  # None: env.floorplan
         result = evaluate_on(cfg, source, plan=name, eval_set="final")
         rows += run.record_evaluation(result, writer, frames, str(cfg.eval.gif))
     writer.close()

@@ -143,12 +143,12 @@ def scripted_job(cfg: DictConfig, run: RunDir) -> dict:
     thesis = OmegaConf.merge(cfg, {"eval": {"starts": None, "repeats": None}})
     env, _ = source.make(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), 0)
     writer = run.episodes_for(env, int(cfg.seed))
-    final = evaluate_on(thesis, source, plan=str(cfg.env.floorplan), eval_set="final")
+    final = evaluate_on(thesis, source, eval_set="final")  # on env.floorplan
     rows = run.record_evaluation(final, writer, 0, str(cfg.eval.gif))
     transfer = test_plans(cfg, source, run, writer, 0, name)
     summary = {
         "algo": name,
-        "floorplan": env.base_env.plan.name,
+        "floorplan": env.base_env.source.name,
         "frames": 0,
         "train_episodes": 0,
         "train_time_s": 0.0,

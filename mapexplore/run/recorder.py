@@ -167,18 +167,18 @@ class RunDir:
                 ) from exc
             raise
 
-    def episodes(self, term_names: list[str], plan: str, starts: list[str], seed: int):
+    def episodes(self, term_names: list[str], plan: str, starts: list[str], seed: int, source=None):
         """The run's :class:`EpisodeWriter` for ``episodes.csv``."""
-        return EpisodeWriter(self.path / "episodes.csv", term_names, plan, starts, seed)
+        return EpisodeWriter(self.path / "episodes.csv", term_names, plan, starts, seed, source)
 
     def episodes_for(self, env, seed: int):
         """:meth:`episodes` for ``env``'s plan, starts and reward terms."""
         from mapexplore.envs.factory import find_transform
         from mapexplore.rewards import Reward
 
-        plan = env.base_env.plan
+        plan, source = env.base_env.plan, env.base_env.source
         terms = list(find_transform(env, Reward).terms)
-        return self.episodes(terms, plan.name, [s.name for s in plan.starts], seed)
+        return self.episodes(terms, plan.name, [s.name for s in plan.starts], seed, source)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, name: str, payload: dict, replay=None) -> None:
@@ -286,7 +286,7 @@ class RunDir:
         """Write an :class:`~mapexplore.evaluation.Evaluation`: its episode rows, with
         ``files`` also its poses, best map and GIFs; return the rows."""
         plan = evaluation.plan
-        writer.set_plan(plan.name, [s.name for s in plan.starts])
+        writer.set_plan(plan.name, [s.name for s in plan.starts], evaluation.source)
         writer.eval_set = evaluation.eval_set
         rows, lines = [], []
         for ep in evaluation.episodes:
@@ -297,16 +297,17 @@ class RunDir:
             ep.row = new[-1]
             lines += _pose_lines(ep.row, ep.poses, ep.completeness)
             if evaluation.files and gif == "all":
-                self.save_gif(plan, ep, self.path / f"eval_{ep.row['episode']:04d}.gif")
+                self.save_gif(ep.plan or plan, ep, self.path / f"eval_{ep.row['episode']:04d}.gif")
         best = evaluation.best_episode()
         if evaluation.files and best is not None and lines:
             path = self.path / "eval_trajectories.csv"
             header = [] if path.exists() else ["floorplan,start,episode,t,x,y,yaw,map_completeness"]
             with open(path, "a") as f:
                 f.write("\n".join(header + lines) + "\n")
-            self.save_map(plan, best.traj, self.path / f"best_eval_map{evaluation.tag}")
+            best_plan = best.plan or plan
+            self.save_map(best_plan, best.traj, self.path / f"best_eval_map{evaluation.tag}")
             if gif == "best":
-                self.save_gif(plan, best, self.path / f"best_eval{evaluation.tag}.gif")
+                self.save_gif(best_plan, best, self.path / f"best_eval{evaluation.tag}.gif")
         return rows
 
     def save_map(self, plan, traj, stem: Path) -> None:

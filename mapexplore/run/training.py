@@ -462,7 +462,7 @@ class TrainingRun:
         s = self.state
         return {
             "algo": self.parts.name,
-            "floorplan": self.parts.env.base_env.plan.name,
+            "floorplan": self.parts.env.base_env.source.name,
             "frames": s.frames,
             "stopped_at_convergence": s.converged,
             "train_episodes": self.writer.count["train"],

@@ -101,6 +101,8 @@ def _scan_one(
 @numba.njit(cache=True, nogil=True)
 def scan_batch(
     edges: np.ndarray,
+    edge_lo: np.ndarray,
+    edge_hi: np.ndarray,
     poses: np.ndarray,
     cos_k: np.ndarray,
     sin_k: np.ndarray,
@@ -108,8 +110,9 @@ def scan_batch(
     max_range: float,
 ) -> np.ndarray:
     """Noise-free float32 ranges ``(N, n)`` for poses ``(N, 3)``, clipped to
-    ``[min_range, max_range]`` (beams that hit nothing read ``max_range``). ``cos_k`` and
-    ``sin_k`` hold the cosine and sine of each beam's angle relative to the heading."""
+    ``[min_range, max_range]`` (beams that hit nothing read ``max_range``). Pose ``i`` sees
+    the edges ``edges[edge_lo[i]:edge_hi[i]]`` (its robot's plan). ``cos_k`` and ``sin_k``
+    hold the cosine and sine of each beam's angle relative to the heading."""
     n = cos_k.shape[0]
     out = np.empty((poses.shape[0], n), dtype=np.float32)
     hit = np.empty(n)
@@ -121,7 +124,8 @@ def scan_batch(
         for k in range(n):  # rotate the beam fan instead of n cos/sin calls
             dxs[k] = c * cos_k[k] - s * sin_k[k]
             dys[k] = s * cos_k[k] + c * sin_k[k]
-        _scan_one(edges, poses[i, 0], poses[i, 1], yaw, dxs, dys, hit)
+        own = edges[edge_lo[i] : edge_hi[i]]
+        _scan_one(own, poses[i, 0], poses[i, 1], yaw, dxs, dys, hit)
         for k in range(n):
             out[i, k] = min(max(hit[k], min_range), max_range)
     return out
@@ -137,20 +141,46 @@ class Lidar:
     [[1.0, 1.0, 1.0, 1.0]]
 
     Args:
-        edges: ``(E, 4)`` segments with free space on their right (see ``FloorPlan.wall_edges``).
+        edges: ``(E, 4)`` segments with free space on their right (see ``FloorPlan.wall_edges``),
+            seen by every pose; or one such array per robot (a plan per robot), row ``i`` of
+            the poses then sees ``edges[i]``.
         params: Beam count, range limits and noise.
     """
 
-    def __init__(self, edges: np.ndarray, params: LidarParams) -> None:
-        self.edges = np.ascontiguousarray(edges, dtype=np.float64)
+    def __init__(self, edges: np.ndarray | list[np.ndarray], params: LidarParams) -> None:
+        self.per_robot = isinstance(edges, list | tuple)
+        self._sets = [np.asarray(e, dtype=np.float64) for e in edges] if self.per_robot else []
+        self.edges = np.ascontiguousarray(edges if not self.per_robot else self._sets[0], float)
+        self._index: tuple[np.ndarray, np.ndarray] | None = None
         self.params = params
         self._cos, self._sin = np.cos(params.angles), np.sin(params.angles)
+
+    def assign(self, i: int, edges: np.ndarray) -> None:
+        """Robot ``i`` sees ``edges`` from now on (a lidar built with edges per robot)."""
+        if not self.per_robot:
+            raise RuntimeError("assign needs a lidar built with edges per robot")
+        self._sets[i] = np.asarray(edges, dtype=np.float64)
+        self._index = None
+
+    def _edges_for(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not self.per_robot:
+            e = len(self.edges)
+            return self.edges, np.zeros(count, np.int64), np.full(count, e, np.int64)
+        if self._index is None:  # one concatenation per plan change, not per scan
+            sizes = np.array([len(e) for e in self._sets], dtype=np.int64)
+            hi = np.cumsum(sizes)
+            self.edges = np.ascontiguousarray(np.concatenate(self._sets))
+            self._index = (hi - sizes, hi)
+        if count != len(self._sets):
+            raise ValueError(f"{count} poses for a lidar with edges for {len(self._sets)} robots")
+        return self.edges, *self._index
 
     def exact(self, poses: np.ndarray) -> np.ndarray:
         """Noise-free ranges clipped to ``[min_range, max_range]``."""
         p = self.params
-        poses = np.ascontiguousarray(poses, dtype=np.float64)
-        return scan_batch(self.edges, poses, self._cos, self._sin, p.min_range, p.max_range)
+        poses = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
+        edges, lo, hi = self._edges_for(len(poses))
+        return scan_batch(edges, lo, hi, poses, self._cos, self._sin, p.min_range, p.max_range)
 
     def scan(self, poses: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Ranges ``(N, num_beams)`` with Gaussian noise, clipped; beams that miss read max."""

@@ -24,6 +24,8 @@ from mapexplore.floorplan.model import FloorPlan
 ROBOT_COLLISION_TYPE = 1
 #: From this many robots on, bodies are read and driven with pymunk.batch.
 BATCH_IO_MIN_ROBOTS = 4
+#: Metres of empty space between the wall sets of robots with their own plans.
+SLOT_GAP = 10.0
 _READ_FIELDS = (
     pymunk.batch.BodyFields.ANGLE
     | pymunk.batch.BodyFields.VELOCITY
@@ -110,11 +112,14 @@ class WorldParams:
 class World:
     """``n`` robots in one pymunk space over a floor plan; robots do not collide with each other.
 
-    All robots share one space and one set of static walls (a shape filter puts the robots in
-    one non-colliding group), so a batch costs one ``space.step`` per substep, not ``n``.
+    All robots share one space (a shape filter puts the robots in one non-colliding group), so
+    a batch costs one ``space.step`` per substep, not ``n``. With one plan they share one set
+    of static walls. With a plan per robot (a list), robot ``i``'s walls sit at ``offsets[i]``
+    in the space, far enough apart that no robot meets another's walls; poses in and out are
+    in each plan's own coordinates, and :meth:`set_plan` swaps one robot's walls.
 
     Args:
-        plan: The floor plan.
+        plan: The floor plan, or one per robot.
         n: Number of robots.
         robot: Robot parameters.
         controller: PID gains.
@@ -129,7 +134,11 @@ class World:
         controller: ControllerParams | None = None,
         world: WorldParams | None = None,
     ) -> None:
-        self.plan = plan
+        self.per_robot = isinstance(plan, list | tuple)
+        plans = list(plan) if self.per_robot else [plan]
+        if self.per_robot and len(plans) != n:
+            raise ValueError(f"a plan per robot needs {n} plans, got {len(plans)}")
+        self.plan = plans[0]
         self.n = n
         self.robot = robot or RobotParams()
         self.world = world or WorldParams()
@@ -150,10 +159,15 @@ class World:
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.space.collision_slop = 0.001
-        for rect in plan.wall_rectangles:
-            wall = pymunk.Poly(self.space.static_body, [tuple(p) for p in rect])
-            wall.friction = 0.0
-            self.space.add(wall)
+        self.offsets = np.zeros((n, 2))
+        self._walls: list[list[pymunk.Poly]] = []
+        if self.per_robot:
+            g = self.plan.grid  # the shared frame of a many-plan source
+            self.offsets[:, 0] = np.arange(n) * (g.width * g.resolution + SLOT_GAP)
+            for i, p in enumerate(plans):
+                self._walls.append(self._add_walls(p, self.offsets[i]))
+        else:
+            self._walls.append(self._add_walls(self.plan, self.offsets[0]))
         self.bodies: list[pymunk.Body] = []
         self.controls: list[pymunk.Body] = []
         self._index: dict[pymunk.Shape, int] = {}
@@ -165,6 +179,22 @@ class World:
             ROBOT_COLLISION_TYPE, None, begin=self._contact_began, separate=self._contact_ended
         )
         self._native_order()
+
+    def _add_walls(self, plan: FloorPlan, offset: np.ndarray) -> list[pymunk.Poly]:
+        walls = []
+        for rect in plan.wall_rectangles + offset:
+            wall = pymunk.Poly(self.space.static_body, [tuple(p) for p in rect.tolist()])
+            wall.friction = 0.0
+            walls.append(wall)
+        self.space.add(*walls)
+        return walls
+
+    def set_plan(self, i: int, plan: FloorPlan) -> None:
+        """Give robot ``i`` the walls of ``plan`` (a world built with a plan per robot)."""
+        if not self.per_robot:
+            raise RuntimeError("set_plan needs a world built with a plan per robot")
+        self.space.remove(*self._walls[i])
+        self._walls[i] = self._add_walls(plan, self.offsets[i])
 
     # Contacts are tracked by their begin/separate events (once per contact, not per substep):
     # a robot touched a wall during a step if a contact began in it or one was still open at
@@ -220,6 +250,8 @@ class World:
             for i, b in enumerate(self.bodies):
                 out[i, :2] = b.position
                 out[i, 2] = b.angle
+        if self.per_robot:
+            out[:, :2] -= self.offsets
         out[:, 2] = (out[:, 2] + math.pi) % (2 * math.pi) - math.pi
         return out
 
@@ -227,7 +259,8 @@ class World:
         """Teleport robots ``idx`` to ``poses`` at rest and reset their controllers."""
         for i, pose in zip(idx, poses, strict=True):
             b = self.bodies[i]
-            b.position = (float(pose[0]), float(pose[1]))
+            x, y = pose[0] + self.offsets[i, 0], pose[1] + self.offsets[i, 1]
+            b.position = (float(x), float(y))
             b.angle = float(pose[2])
             b.velocity = (0.0, 0.0)
             b.angular_velocity = 0.0

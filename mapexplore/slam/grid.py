@@ -186,7 +186,8 @@ def integrate_scans(
     logodds,
     stamp,
     scan_ids,
-    free_mask,
+    free_masks,
+    owner,
     idx,
     poses,
     ranges,
@@ -201,7 +202,8 @@ def integrate_scans(
     clamp,
     counts,
 ):  # pragma: no cover - compiled
-    """:func:`integrate_scan` for grids ``idx[j]`` with ``poses[j]`` and ``ranges[j]``."""
+    """:func:`integrate_scan` for grids ``idx[j]`` with ``poses[j]`` and ``ranges[j]``; grid
+    ``i`` counts completeness against ``free_masks[owner[i]]``."""
     for j in range(idx.shape[0]):
         i = idx[j]
         if scan_ids[i] >= STAMP_WRAP:  # keep ids in int16: known cells become "seen once"
@@ -216,7 +218,7 @@ def integrate_scans(
             logodds[i],
             stamp[i],
             scan_ids[i],
-            free_mask,
+            free_masks[owner[i]],
             poses[j],
             ranges[j],
             beam_cos,
@@ -240,6 +242,9 @@ class OccupancyGrids:
         n: Number of grids (one per robot, or per particle).
         free_mask: Cells of the plan's free space, for completeness.
         params: Inverse sensor model.
+
+    Every grid counts completeness against one free mask: the plan's, or, after
+    :meth:`own_masks`, its robot's (robots with their own plans).
     """
 
     def __init__(
@@ -249,8 +254,9 @@ class OccupancyGrids:
             raise ValueError(f"free mask shape {free_mask.shape} != grid shape {spec.shape}")
         self.spec = spec
         self.params = params or GridParams()
-        self.free_mask = np.ascontiguousarray(free_mask, dtype=np.bool_)
-        self.free_total = int(self.free_mask.sum())
+        self.free_masks = np.ascontiguousarray(free_mask[None], dtype=np.bool_)
+        self.free_totals = np.array([int(free_mask.sum())])
+        self.owner = np.zeros(n, dtype=np.int64)
         self.logodds = np.zeros((n, *spec.shape), dtype=np.float32)
         self.stamp = np.zeros((n, *spec.shape), dtype=np.int16)  # see integrate_scan; 0 = unknown
         self._scan_id = np.zeros(n, dtype=np.int64)
@@ -260,6 +266,27 @@ class OccupancyGrids:
     @property
     def n(self) -> int:
         return self.logodds.shape[0]
+
+    @property
+    def free_mask(self) -> np.ndarray:
+        """The free mask of grid 0."""
+        return self.free_masks[self.owner[0]]
+
+    def own_masks(self, owner: np.ndarray) -> None:
+        """Give each owner (robot) a free mask of its own, starting as the current one; grid
+        ``i`` belongs to ``owner[i]``."""
+        owner = np.asarray(owner, dtype=np.int64)
+        k = int(owner.max()) + 1
+        self.free_masks = np.ascontiguousarray(np.repeat(self.free_masks[:1], k, axis=0))
+        self.free_totals = np.repeat(self.free_totals[:1], k)
+        self.owner = owner
+
+    def set_free_mask(self, k: int, mask: np.ndarray) -> None:
+        """Owner ``k``'s free mask becomes ``mask`` (its robot has a new plan; clear its grids)."""
+        if mask.shape != self.spec.shape:
+            raise ValueError(f"free mask shape {mask.shape} != grid shape {self.spec.shape}")
+        self.free_masks[k] = mask
+        self.free_totals[k] = int(mask.sum())
 
     def clear(self, idx: np.ndarray) -> None:
         self.logodds[idx] = 0.0
@@ -296,7 +323,8 @@ class OccupancyGrids:
             self.logodds,
             self.stamp,
             self._scan_id,
-            self.free_mask,
+            self.free_masks,
+            self.owner,
             np.ascontiguousarray(idx, dtype=np.int64),
             np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3),
             np.ascontiguousarray(ranges).reshape(len(idx), -1),
@@ -314,7 +342,7 @@ class OccupancyGrids:
 
     def completeness(self) -> np.ndarray:
         """Map completeness ``c_t`` of each grid, in ``[0, 1]``."""
-        return self.counts[:, 1] / max(self.free_total, 1)
+        return self.counts[:, 1] / np.maximum(self.free_totals[self.owner], 1)
 
     def entropy(self) -> np.ndarray:
         """Entropy (nats) of each published ternary map: unknown cells times ``ln 2``."""

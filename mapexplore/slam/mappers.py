@@ -48,6 +48,14 @@ class PoseMapper:
     def n(self) -> int:
         return self.grids.n
 
+    def use_plans(self, plans: list[FloorPlan], idx: np.ndarray | None = None) -> None:
+        """Robot ``idx[j]`` maps ``plans[j]`` from its next reset (a plan per robot); all
+        robots, in order, without ``idx``."""
+        if len(self.grids.free_totals) < self.n:
+            self.grids.own_masks(self._all)
+        for i, plan in zip(self._all if idx is None else idx, plans, strict=True):
+            self.grids.set_free_mask(int(i), plan.free_mask)
+
     def _pick(self, odom_poses: np.ndarray, true_poses: np.ndarray) -> np.ndarray:
         return true_poses if self.pose_source == "true" else odom_poses
 

@@ -245,6 +245,14 @@ class RBPFMapper:
     def n(self) -> int:
         return self._n
 
+    def use_plans(self, plans: list[FloorPlan], idx: np.ndarray | None = None) -> None:
+        """Robot ``idx[j]`` maps ``plans[j]`` from its next reset (a plan per robot); all
+        robots, in order, without ``idx``."""
+        if len(self.grids.free_totals) < self._n:
+            self.grids.own_masks(np.repeat(np.arange(self._n), self.params.particles))
+        for i, plan in zip(range(self._n) if idx is None else idx, plans, strict=True):
+            self.grids.set_free_mask(int(i), plan.free_mask)
+
     def _rows(self, i: int) -> np.ndarray:
         P = self.params.particles
         return np.arange(i * P, (i + 1) * P)
