@@ -161,3 +161,46 @@ def test_a_batch_with_its_own_plans_pickles_and_goes_on():
         a, b = env.step(a)["next"], copy.step(b)["next"]
     torch.testing.assert_close(a["true_pose"], b["true_pose"])
     torch.testing.assert_close(a["map_completeness"], b["map_completeness"])
+
+
+def test_the_particle_filter_maps_each_robots_plan():
+    from functools import partial
+
+    from mapexplore.slam.rbpf import RBPFMapper
+
+    env = make_base_env(
+        "gen:dungeon/train", num_envs=2, seed=0, mapper=partial(RBPFMapper, particles=5)
+    )
+    env.set_seed(0)
+    td = env.reset()
+    for k in range(30):
+        td["action"] = torch.tensor([[0.2, 0.4]] * 2)
+        td = env.step(td)["next"]
+        if k == 10:
+            td["_reset"] = torch.tensor([[True], [False]])
+            td = env.reset(td)
+    grids = env.transform.mapper.grids
+    for i, plan in enumerate(env.base_env.plans):  # each robot's particles count its own plan
+        assert grids.free_totals[i] == plan.free_mask.sum()
+    assert (grids.owner == np.repeat([0, 1], 5)).all()
+    error = (td["slam_pose"][:, :2] - td["true_pose"][:, :2]).norm(dim=-1)
+    assert (error < 0.2).all() and (td["map_completeness"] > 0.1).all()
+
+
+def test_a_training_job_on_generated_plans_names_each_episodes_plan(tmp_path):
+    import csv
+
+    from conftest import run_app
+
+    out = tmp_path / "run"
+    proc = run_app("budget=smoke", "env.floorplan=gen:rooms/train", "logger=none",
+                   "eval.gif=none", f"hydra.run.dir={out}")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with open(out / "episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    train = [r for r in rows if r["phase"] == "train"]
+    assert train and all(r["floorplan"].startswith("rooms-train-") for r in rows)
+    assert len({r["floorplan"] for r in train}) > 1  # robots and resets draw their own
+    assert all(r["start"] == "start" for r in rows)
+    summary = (out / "summary.json").read_text()
+    assert '"floorplan": "gen:rooms/train"' in summary

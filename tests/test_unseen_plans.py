@@ -74,3 +74,15 @@ def test_the_benchmark_smoke_sweep_and_its_leaderboard(smoke, tmp_path):
     assert set(fails.entrant) <= {"wall_follower"}  # the floor is the one that fails
     for name in ("leaderboard.md", "coverage_rooms.png", "worst_wall_follower_dungeon.png"):
         assert (tmp_path / name).is_file(), name
+
+
+@pytest.mark.slow  # CI runs it with the slow tests
+def test_the_analysis_notebook_has_the_leaderboard(smoke, tmp_path):
+    from mapexplore.analysis.__main__ import run_notebook
+    from mapexplore.analysis.leaderboard import find_sweeps
+
+    assert find_sweeps(smoke.parent) == [smoke]
+    run_notebook([smoke], tmp_path)
+    board = pd.read_csv(tmp_path / "unseen_plans" / "leaderboard.csv")
+    assert set(board.entrant) == {"nearest_frontier", "frontier", "wall_follower"}
+    assert (tmp_path / "unseen_plans" / "coverage_dungeon.png").is_file()

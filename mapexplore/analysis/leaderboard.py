@@ -1,7 +1,8 @@
 """The unseen-plans leaderboard: ``python -m mapexplore.analysis.leaderboard SWEEP --out DIR``.
 
 Reads the jobs of an ``+experiment=unseen_plans`` sweep (one job per entrant and plan
-family), and writes into ``DIR``:
+family), and writes into ``DIR`` (the analysis notebook does the same for every such sweep
+of its runs, into ``OUT/unseen_plans/``):
 
 * ``leaderboard.csv`` / ``.md``: per family and entrant, the plans, success at C, mean and
   median path length (m) and actions to C, completeness at T, crash steps and SLAM pose
@@ -38,6 +39,24 @@ def _entrant(job: Path) -> tuple[str, str | None]:
     if config.get("checkpoint"):
         entrant = f"checkpoint:{Path(str(config['checkpoint'])).parent.name}"
     return entrant, (config.get("eval") or {}).get("generated_family")
+
+
+#: The studies whose sweeps are unseen-plans benchmarks.
+STUDIES = ("unseen_plans", "unseen_plans_smoke")
+
+
+def find_sweeps(*roots: Path) -> list[Path]:
+    """The unseen-plans sweep directories under ``roots``: those with a job of a
+    :data:`STUDIES` study (the analysis notebook gives each its leaderboard)."""
+    found = set()
+    for root in roots:
+        for config in Path(root).glob("**/.hydra/config.yaml"):
+            job = config.parent.parent
+            if (job / "episodes.csv").is_file():
+                study = (yaml.safe_load(config.read_text()) or {}).get("study")
+                if study in STUDIES:
+                    found.add(job.parent)
+    return sorted(found)
 
 
 def load(root: Path) -> pd.DataFrame:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from mapexplore.analysis import figures, load_runs, tables
+from mapexplore.analysis import figures, leaderboard, load_runs, tables
 from mapexplore.analysis.load import export_records
 
 RUNS = [Path(p) for p in os.environ.get("MAPEXPLORE_RUNS", "runs").split(os.pathsep) if p]
@@ -163,6 +163,22 @@ mapped = finals[finals["run"].isin(with_map)]
 if len(mapped):
     best = mapped.sort_values("map_completeness", ascending=False).iloc[0]
     draw("final_map_best_run", figures.final_map(runs, best["run"]))
+
+# %% [markdown]
+# ## The unseen-plans leaderboard
+# For every ``+experiment=unseen_plans`` sweep among the runs: success at C, path length to
+# C, the paired path ratio to the nearest-frontier explorer (bootstrap 95 % CI, Wilcoxon p),
+# failures, coverage against distance and each entrant's worst plans, in
+# ``OUT/unseen_plans/`` (``OUT/unseen_plans/<sweep>/`` when there are several).
+
+# %%
+sweeps = leaderboard.find_sweeps(*RUNS)
+for sweep in sweeps:
+    where = OUT / "unseen_plans" / (sweep.name if len(sweeps) > 1 else "")
+    board = leaderboard.write(sweep, where)
+    outputs["tables"].append(str((where / "leaderboard").relative_to(OUT)))
+    print(sweep)
+    print(board.to_string(index=False))
 
 # %% [markdown]
 # ## The runs' records
