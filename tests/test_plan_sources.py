@@ -204,3 +204,30 @@ def test_a_training_job_on_generated_plans_names_each_episodes_plan(tmp_path):
     assert all(r["start"] == "start" for r in rows)
     summary = (out / "summary.json").read_text()
     assert '"floorplan": "gen:rooms/train"' in summary
+
+
+@pytest.mark.slow  # CI runs it with the slow tests
+def test_a_run_on_generated_plans_killed_between_episodes_resumes_exactly(tmp_path):
+    """Every robot's plan and the draws after the checkpoint come back from its snapshot:
+    the resumed run writes the rows of the run never killed, plan names included."""
+    import csv
+    import os
+
+    from conftest import run_app
+
+    args = ("mode=train", "budget=smoke", "threads=1", "env.floorplan=gen:rooms/train",
+            "budget.frames=800", "budget.eval_every=200", "resume=true", "logger=none")  # fmt: skip
+
+    def rows(out):
+        with open(out / "episodes.csv") as f:
+            return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in csv.DictReader(f)]
+
+    whole = tmp_path / "whole"
+    assert run_app(*args, f"hydra.run.dir={whole}").returncode == 0
+    out = tmp_path / "killed"
+    env = {**os.environ, "MAPEXPLORE_KILL_AFTER_CHECKPOINT": "400"}
+    assert run_app(*args, f"hydra.run.dir={out}", env=env).returncode == -9
+    done = run_app(*args, f"hydra.run.dir={out}")
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert rows(out) == rows(whole)
+    assert len({r["floorplan"] for r in rows(whole)}) > 2
