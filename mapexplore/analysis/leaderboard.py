@@ -164,9 +164,8 @@ def worst_sheet(df: pd.DataFrame, entrant: str, family: str, out: Path, n: int =
     g = df[(df.entrant == entrant) & (df.family == family)]
     worst = g.sort_values(["map_completeness", "trajectory_length_m"], ascending=[True, False])
     plans = []
-    for name in worst.floorplan.head(n):  # a generated plan's name is FAMILY-SPLIT-INDEX
-        fam, split, index = str(name).rsplit("-", 2)
-        plans.append(load_floorplan(f"gen:{fam}/{split}/{index}"))
+    for name in worst.floorplan.head(n):  # a generated plan's name loads it back
+        plans.append(load_floorplan(name))
     path = out / f"worst_{entrant.replace(':', '_')}_{family}.png"
     contact_sheet(plans, path, columns=4, cell=220)
     return path

@@ -30,6 +30,7 @@ import pandas as pd
 
 from mapexplore.analysis import figures, leaderboard, load_runs, tables
 from mapexplore.analysis.load import export_records
+from mapexplore.floorplan.generate import generated_key
 
 RUNS = [Path(p) for p in os.environ.get("MAPEXPLORE_RUNS", "runs").split(os.pathsep) if p]
 OUT = Path(os.environ.get("MAPEXPLORE_ANALYSIS_OUT", "analysis/out"))
@@ -143,7 +144,8 @@ for plan in sorted(ep["trained_on"].dropna().unique()):
 
 # %%
 finals = ep[(ep["phase"] == "eval") & (ep["eval_set"] == "final")]
-for plan in sorted(finals["floorplan"].dropna().unique()):
+named = [p for p in finals["floorplan"].dropna().unique() if not generated_key(p)]
+for plan in sorted(named):  # generated plans by the hundred: see the leaderboard
     draw(f"best_trajectories_{plan}", figures.best_trajectories(runs, plan))
 
 # %% [markdown]
@@ -152,6 +154,8 @@ for plan in sorted(finals["floorplan"].dropna().unique()):
 # %%
 transfer = ep[(ep["phase"] == "eval") & (ep["eval_set"] == "transfer")]
 for (method, plan), _ in transfer.groupby(["method", "floorplan"]):
+    if generated_key(plan):
+        continue
     draw(f"per_start_{method}_{plan}", figures.per_start_trajectories(runs, method, plan))
 
 # %% [markdown]

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import re
 import zlib
 from dataclasses import asdict, dataclass
 
@@ -56,6 +57,17 @@ class GenParams:
     l_shape_prob: float = 0.4
     min_room: float = 2.4
     door: tuple[float, float] = (0.7, 1.0)
+
+
+#: The name of a generated plan: ``FAMILY-SPLIT-INDEX``.
+GENERATED_NAME = re.compile(rf"^({'|'.join(FAMILIES)})-({'|'.join(SPLITS)})-(\d+)$")
+
+
+def generated_key(name: str) -> str | None:
+    """``gen:FAMILY/SPLIT/INDEX`` for a generated plan's name (``rooms-test-17``), else
+    ``None``: episode rows name generated plans so, and this loads them back."""
+    m = GENERATED_NAME.match(str(name))
+    return f"gen:{m[1]}/{m[2]}/{m[3]}" if m else None
 
 
 def _seed(family: str, split: str, index: int, params: GenParams, attempt: int):

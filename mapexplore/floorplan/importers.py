@@ -51,7 +51,8 @@ def load_floorplan(
 
     Args:
         name_or_path: ``maze``, ``apartment``, ``apartment2``, a path, or a generated plan
-            ``gen:FAMILY/SPLIT/INDEX`` (:mod:`mapexplore.floorplan.generate`).
+            ``gen:FAMILY/SPLIT/INDEX`` (:mod:`mapexplore.floorplan.generate`), also by the
+            name its episode rows give it, ``FAMILY-SPLIT-INDEX``.
         seed: Seed for picking starts of an imported plan that has no sidecar.
         robot_radius: Starts must be at least this far from every wall.
         resolution: Raster cell size in metres for the free area and the maps.
@@ -60,7 +61,11 @@ def load_floorplan(
     Raises:
         FloorPlanError: naming the file and the problem.
     """
+    from mapexplore.floorplan.generate import generated_key
+
     key = str(name_or_path)
+    if generated_key(key) and not Path(key).expanduser().is_file():
+        key = generated_key(key)  # an episode row's name of a generated plan
     if key.startswith("gen:"):
         return _generated(key)
     if key in builtin_names():
