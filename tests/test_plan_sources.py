@@ -204,6 +204,12 @@ def test_a_training_job_on_generated_plans_names_each_episodes_plan(tmp_path):
     assert all(r["start"] == "start" for r in rows)
     summary = (out / "summary.json").read_text()
     assert '"floorplan": "gen:rooms/train"' in summary
+    from mapexplore.analysis import figures, load_runs
+
+    runs = load_runs(out)
+    assert list(runs.runs["trained_on"]) == ["gen:rooms/train"]
+    fig = figures.learning_curves(runs, 2, trained_on="gen:rooms/train")
+    assert fig is not None
 
 
 @pytest.mark.slow  # CI runs it with the slow tests

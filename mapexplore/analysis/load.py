@@ -164,6 +164,8 @@ def _run_columns(run_dir: Path, root: Path) -> dict:
     row["sweep"] = str(run_dir.parent.relative_to(root)) if run_dir != root else ""
     for col, key in CONFIG_KEYS.items():
         row[col] = _select(cfg, key)
+        if isinstance(row[col], list):  # a list of plans: named as its plan source is
+            row[col] = "[" + ",".join(str(v) for v in row[col]) + "]"
     _weigh_added_terms(row)
     for key, col in CHOICES.items():
         row[col] = choices.get(key)

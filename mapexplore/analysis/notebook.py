@@ -50,7 +50,9 @@ def publish(name, table):
 
 def draw(name, fig):
     """Write a figure as PNG (figures without data are skipped, not listed, and an older PNG
-    of that name is removed so that ``OUT`` never shows a figure of other runs)."""
+    of that name is removed so that ``OUT`` never shows a figure of other runs). A plan
+    source's name (``gen:rooms/train``) is a file name with ``_`` for ``:`` and ``/``."""
+    name = name.replace(":", "_").replace("/", "_")
     if figures.save(fig, OUT / f"{name}.png") is not None:
         outputs["figures"].append(name)
     else:
