@@ -121,7 +121,7 @@ class RobotBatch:
     """
 
     #: Start samplers kept for the plans of a list source (a generated plan's is rebuilt).
-    SAMPLER_CACHE = 512
+    SAMPLER_CACHE = 4096
 
     def __init__(
         self,
@@ -160,6 +160,8 @@ class RobotBatch:
         return self.samplers[0]
 
     def _sampler(self, plan: FloorPlan) -> StartSampler:
+        if not self.source.finite:  # a fresh generated plan: nothing to keep
+            return StartSampler(plan, self.start, self.sim.robot.radius)
         sampler = self._samplers.get(plan.name)
         if sampler is None or sampler.plan is not plan:
             if len(self._samplers) >= self.SAMPLER_CACHE:

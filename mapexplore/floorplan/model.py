@@ -180,10 +180,9 @@ class FloorPlan:
         if own == frame:
             return self
         out = replace(self)
-        for key, fill in (("wall_mask", False), ("free_mask", False), ("clearance", 0.0)):
-            src = getattr(self, key)
-            padded = np.full(frame.shape, fill, dtype=src.dtype)
-            padded[row : row + own.height, col : col + own.width] = src
+        for key in ("wall_mask", "free_mask"):  # clearance follows from wall_mask if asked
+            padded = np.zeros(frame.shape, dtype=bool)
+            padded[row : row + own.height, col : col + own.width] = getattr(self, key)
             out.__dict__[key] = padded
         out.__dict__["grid"] = frame
         out.__dict__["wall_rectangles"] = self.wall_rectangles

@@ -56,12 +56,14 @@ class PlanSource:
     Attributes:
         name: What ``env.floorplan`` said, for run records.
         varies: ``False`` when every robot has the same plan for good.
+        finite: ``True`` when the source draws from a fixed set of plans (not the generator).
         bounds: Union of every plan's wall bounds (the pose feature scales by it).
         frame: The raster every plan of the source lives on.
     """
 
     name: str
     varies: bool
+    finite: bool = True
     bounds: tuple[float, float, float, float]
     frame: GridSpec
 
@@ -122,6 +124,7 @@ class GeneratedPlans(PlanSource):
     """A fresh plan of a generated family's split at every reset (``gen:FAMILY/SPLIT``)."""
 
     varies = True
+    finite = False
     #: Draws index plans 0 .. INDICES - 1 of the split.
     INDICES = 2**31
 
