@@ -12,6 +12,9 @@ footer: |
     python -m mapexplore mode=eval checkpoint=runs/DATE/TIME/best.pt eval.starts=all
     python -m mapexplore +experiment=reward_comparison -m     # a whole study as a sweep
 
+  env.floorplan= a built-in (maze, apartment, apartment2), a plan file, gen:FAMILY/SPLIT/INDEX,
+  or many plans, each robot drawing its own at each reset: [maze,apartment], a directory,
+  a glob, gen:rooms/train (a fresh generated plan every episode).
   A killed run goes on with resume=true and the same hydra.run.dir=DIR.
   Every key, its type, default and range: mapexplore/config/schema.py.
   Show the composed config of a command with dry_run=true; Hydra's own help: --hydra-help.
