@@ -20,7 +20,8 @@ CONVERGENCE = {
     ("drqn_infogain", "maze"): 111_025,
 }
 
-#: Maze test, 11 episodes (Fig. 5.2a): completeness, success, crashes per episode, best path.
+#: The test from the training start, 11 episodes: maze (Fig. 5.2a: completeness, success,
+#: crashes per episode, best path) and apartment (§5.1.2, Fig. 5.5c).
 TEST = {
     ("ddpg_baseline", "maze"): {
         "completeness": 0.481,
@@ -47,9 +48,24 @@ TEST = {
         "best_trajectory_m": 4.72,
     },
     ("frontier", "maze"): {"best_trajectory_m": 3.90},
-    ("ddpg_curiosity", "apartment"): {"best_trajectory_m": 8.3},
-    ("ddpg_oracle", "apartment"): {"best_trajectory_m": 10.2},
-    ("ddpg_infogain", "apartment"): {"best_trajectory_m": 56.7},
+    # §5.1.2, apartment, 11 episodes from the training start (the Env1 of Table 5.1):
+    # completeness 92 / 88 / 79 / 67 %, success 73 / 54 / 18 / 0 % ("6 out of 11")
+    ("ddpg_curiosity", "apartment"): {
+        "completeness": 0.92,
+        "success": 0.73,
+        "best_trajectory_m": 8.3,
+    },
+    ("ddpg_infogain", "apartment"): {
+        "completeness": 0.88,
+        "success": 0.54,
+        "best_trajectory_m": 56.7,
+    },
+    ("ddpg_oracle", "apartment"): {
+        "completeness": 0.79,
+        "success": 0.18,
+        "best_trajectory_m": 10.2,
+    },
+    ("ddpg_baseline", "apartment"): {"completeness": 0.67, "success": 0.0},
     ("frontier", "apartment"): {"best_trajectory_m": 20.2},
 }
 
