@@ -74,6 +74,9 @@ def test_the_benchmark_smoke_sweep_and_its_leaderboard(smoke, tmp_path):
     assert set(fails.entrant) <= {"wall_follower"}  # the floor is the one that fails
     for name in ("leaderboard.md", "coverage_rooms.png", "worst_wall_follower_dungeon.png"):
         assert (tmp_path / name).is_file(), name
+    said = (tmp_path / "findings.md").read_text()
+    assert "`nearest_frontier` reaches C on 3 of 3 `dungeon` plans; 3 of 3 `rooms` plans" in said
+    assert "The frontier entrants' failures: 0." in said
 
 
 @pytest.mark.slow  # CI runs it with the slow tests
