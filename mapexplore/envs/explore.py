@@ -154,11 +154,6 @@ class RobotBatch:
         """Robot 0's plan (with one plan for every robot, that plan)."""
         return self.plans[0]
 
-    @property
-    def starts(self) -> StartSampler:
-        """Robot 0's start sampler."""
-        return self.samplers[0]
-
     def _sampler(self, plan: FloorPlan) -> StartSampler:
         if not self.source.finite:  # a fresh generated plan: nothing to keep
             return StartSampler(plan, self.start, self.sim.robot.radius)
