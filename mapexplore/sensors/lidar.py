@@ -163,9 +163,11 @@ class Lidar:
         self._index = None
 
     def _edges_for(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if not self.per_robot:
-            e = len(self.edges)
-            return self.edges, np.zeros(count, np.int64), np.full(count, e, np.int64)
+        if not self.per_robot:  # every pose sees every edge; the ranges made once per count
+            if self._index is None or len(self._index[0]) != count:
+                e = len(self.edges)
+                self._index = (np.zeros(count, np.int64), np.full(count, e, np.int64))
+            return self.edges, *self._index
         if self._index is None:  # one concatenation per plan change, not per scan
             sizes = np.array([len(e) for e in self._sets], dtype=np.int64)
             hi = np.cumsum(sizes)
