@@ -183,20 +183,12 @@ def evaluate_on(cfg: DictConfig, source, plan=None, eval_set: str = "transfer"):
     directory, glob or ``gen:FAMILY/SPLIT``) gives each episode a plan it draws, seeded."""
     from mapexplore.floorplan.sources import open_source
 
-    spec = cfg.env.floorplan if plan is None else plan
-    spec = (
-        [str(p) for p in spec] if OmegaConf.is_list(spec) or isinstance(spec, list) else str(spec)
-    )
+    spec = _spec(cfg.env.floorplan if plan is None else plan)
     plans = open_source(spec)
-    if plans.varies:
-        starts, episodes = _varying_schedule(cfg)
-        changes = {"env": {"num_envs": None, "floorplan": spec, "start": starts}}
-    else:
-        floorplan = plans.plan
-        starts, episodes = eval_schedule(cfg, floorplan)
-        changes = {"env": {"num_envs": None, "floorplan": spec, "start": starts}}
-        if cfg.eval.steps_per_m2 is not None:  # T scaled to the plan's free area
-            changes["episode"] = {"max_steps": episode_steps(cfg, floorplan)}
+    starts, episodes = _varying_schedule(cfg) if plans.varies else eval_schedule(cfg, plans.plan)
+    changes = {"env": {"num_envs": None, "floorplan": spec, "start": starts}}
+    if cfg.eval.steps_per_m2 is not None and not plans.varies:  # T scaled to its free area
+        changes["episode"] = {"max_steps": episode_steps(cfg, plans.plan)}
     single = OmegaConf.merge(cfg, {"env": {"floorplan": None}}, changes)
     seed = int(cfg.seed) + 10_000
     env, policy = source.make(single, seed)
@@ -207,7 +199,9 @@ def evaluate_on(cfg: DictConfig, source, plan=None, eval_set: str = "transfer"):
 
 
 def _spec(floorplan) -> str | list[str]:
-    return [str(p) for p in floorplan] if OmegaConf.is_list(floorplan) else str(floorplan)
+    """``env.floorplan`` (or a plan given instead) as a string or a list of strings."""
+    many = OmegaConf.is_list(floorplan) or isinstance(floorplan, list)
+    return [str(p) for p in floorplan] if many else str(floorplan)
 
 
 def _varying_schedule(cfg: DictConfig) -> tuple[str, int]:

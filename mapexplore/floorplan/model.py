@@ -127,15 +127,7 @@ class FloorPlan:
     @cached_property
     def grid(self) -> GridSpec:
         """The raster on which the free area and every map of this plan live."""
-        xmin, ymin, xmax, ymax = self.bounds
-        res = self.resolution
-        # Cell centres on multiples of the resolution, so a wall drawn on a round coordinate
-        # covers one row of centres rather than straddling two.
-        x0 = (math.floor((xmin - GRID_MARGIN) / res) - 0.5) * res
-        y0 = (math.floor((ymin - GRID_MARGIN) / res) - 0.5) * res
-        width = math.ceil((xmax + GRID_MARGIN - x0) / res)
-        height = math.ceil((ymax + GRID_MARGIN - y0) / res)
-        return GridSpec(x0, y0, width, height, res)
+        return grid_over(self.bounds, self.resolution)
 
     @cached_property
     def wall_mask(self) -> np.ndarray:
@@ -244,6 +236,18 @@ class FloorPlan:
         if not mask.any():
             raise FloorPlanError(f"{src}: the plan has zero free area")
         return mask
+
+
+def grid_over(bounds: tuple[float, float, float, float], res: float) -> GridSpec:
+    """The raster over ``bounds`` (walls included) plus :data:`GRID_MARGIN`. Cell centres lie
+    on multiples of the resolution, so a wall drawn on a round coordinate covers one row of
+    centres rather than straddling two, and every such raster shares one lattice."""
+    xmin, ymin, xmax, ymax = bounds
+    x0 = (math.floor((xmin - GRID_MARGIN) / res) - 0.5) * res
+    y0 = (math.floor((ymin - GRID_MARGIN) / res) - 0.5) * res
+    width = math.ceil((xmax + GRID_MARGIN - x0) / res)
+    height = math.ceil((ymax + GRID_MARGIN - y0) / res)
+    return GridSpec(x0, y0, width, height, res)
 
 
 def wall_rectangles(walls: np.ndarray, thickness: float) -> np.ndarray:

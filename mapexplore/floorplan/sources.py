@@ -16,7 +16,6 @@ point. A plan keeps its own coordinates; only its raster grows (:meth:`FloorPlan
 from __future__ import annotations
 
 import glob as globbing
-import math
 from pathlib import Path
 
 import numpy as np
@@ -24,25 +23,14 @@ import numpy as np
 from mapexplore.floorplan.model import (
     DEFAULT_ROBOT_RADIUS,
     DEFAULT_WALL_THICKNESS,
-    GRID_MARGIN,
     FloorPlan,
     FloorPlanError,
     GridSpec,
+    grid_over,
 )
 
 #: File suffixes a directory or glob source reads (``*.starts.yaml`` sidecars are skipped).
 PLAN_SUFFIXES = (".yaml", ".yml", ".json")
-
-
-def frame_of(bounds: tuple[float, float, float, float], resolution: float) -> GridSpec:
-    """The grid over ``bounds`` (walls included) on the lattice every plan's raster uses."""
-    xmin, ymin, xmax, ymax = bounds
-    res = resolution
-    x0 = (math.floor((xmin - GRID_MARGIN) / res) - 0.5) * res
-    y0 = (math.floor((ymin - GRID_MARGIN) / res) - 0.5) * res
-    width = math.ceil((xmax + GRID_MARGIN - x0) / res)
-    height = math.ceil((ymax + GRID_MARGIN - y0) / res)
-    return GridSpec(x0, y0, width, height, res)
 
 
 def union_bounds(plans: list[FloorPlan]) -> tuple[float, float, float, float]:
@@ -109,7 +97,7 @@ class PlanList(PlanSource):
             raise FloorPlanError(f"{name}: plans of one source need one resolution, got {res}")
         self.name = name
         self.bounds = union_bounds(plans)
-        self.frame = frame_of(self.bounds, plans[0].resolution)
+        self.frame = grid_over(self.bounds, plans[0].resolution)
         self.plans = [p.in_frame(self.frame) for p in plans]
 
     def draw(self, rng: np.random.Generator) -> tuple[int, FloorPlan]:
@@ -142,7 +130,7 @@ class GeneratedPlans(PlanSource):
         half = DEFAULT_WALL_THICKNESS / 2
         w, h = G.EXTENT[family]
         self.bounds = (-half, -half, w + half, h + half)
-        self.frame = frame_of(self.bounds, 0.05)
+        self.frame = grid_over(self.bounds, 0.05)
 
     def draw(self, rng: np.random.Generator) -> tuple[int, FloorPlan]:
         from mapexplore.floorplan.generate import generate
