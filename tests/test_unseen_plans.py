@@ -89,3 +89,20 @@ def test_the_analysis_notebook_has_the_leaderboard(smoke, tmp_path):
     board = pd.read_csv(tmp_path / "unseen_plans" / "leaderboard.csv")
     assert set(board.entrant) == {"nearest_frontier", "frontier", "wall_follower"}
     assert (tmp_path / "unseen_plans" / "coverage_dungeon.png").is_file()
+
+
+def test_a_test_on_plans_drawn_per_episode():
+    """On a many-plan source each episode draws its plan, named in its result; a start name
+    (the plans' starts differ) is a clear error."""
+    from mapexplore.errors import ConfigError
+    from mapexplore.evaluation import evaluate_on
+    from mapexplore.policies import FrontierSource
+
+    c = cfg("algo=frontier", "env.floorplan=gen:rooms/val", "eval.repeats=2", "eval.gif=none",
+            "budget.max_steps=30")  # fmt: skip
+    result = evaluate_on(c, FrontierSource(), eval_set="final")
+    names = [ep.plan.name for ep in result.episodes]
+    assert len(names) == 2 and all(n.startswith("rooms-val-") for n in names)
+    assert names[0] != names[1]
+    with pytest.raises(ConfigError, match=r"eval\.starts: 'hallway' on plans drawn per episode"):
+        evaluate_on(cfg("env.floorplan=gen:rooms/val", "eval.starts=hallway"), FrontierSource())
