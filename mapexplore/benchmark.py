@@ -13,7 +13,10 @@ robot), ``robot_steps_per_s_16`` (a natively batched env of 16),
 steps — the full ``make_env`` with the default curiosity reward and features — gives
 ``train_env_steps_per_s_1``, ``train_env_robot_steps_per_s_16`` and ``_64``, their ratios to
 the simulator with mapping (``train_env_ratio_*``, taken within the run) and
-``us_per_env_step_transforms_*``: the microseconds each transform adds to an env step.
+``us_per_env_step_transforms_*``: the microseconds each transform adds to an env step, and
+``us_per_env_step_stages_*``: the stages of the training env's one pass after mapping
+(episode rules, features, reward, metrics, write) and the TorchRL bookkeeping left over
+(:func:`stage_times`).
 ``mixed_plans_robot_steps_per_s_16`` and ``_64`` time the training env with each robot
 drawing its own plan (16 generated ``rooms`` plans), ``mixed_plans_ratio_*`` against the
 same batch in one plan, over the same plans (:func:`mixed_plan_figures`).
@@ -166,6 +169,27 @@ def transform_times(env, steps: int = 300) -> dict[str, float]:
     for t in leaves(env.transform):
         del t._step  # the class's method again
     return {k: round(v / steps * 1e6, 1) for k, v in sorted(spent.items(), key=lambda x: -x[1])}
+
+
+def stage_times(env, base, steps: int = 300) -> dict[str, float]:
+    """Microseconds per env step of each stage of the training env ``env`` after mapping
+    (:data:`~mapexplore.envs.step.STAGES`), and ``torchrl_bookkeeping``: what is left of
+    ``env``'s step once the simulator with mapping (``base``, the same plan and batch) and
+    those stages are taken away (the tensordict copies and checks of a step with more keys)."""
+    from mapexplore.envs.factory import find_transform
+    from mapexplore.envs.step import EpisodeStep
+
+    fused = find_transform(env, EpisodeStep)
+    steps_per_second(env, 10, warmup=0)  # first steps (lazy set-up) are not what is measured
+    base_us = 1e6 / steps_per_second(base, steps, warmup=10)
+    fused.profile = {}
+    try:
+        train_us = 1e6 / steps_per_second(env, steps, warmup=0)
+        out = {k: v / steps * 1e6 for k, v in fused.profile.items()}
+    finally:
+        fused.profile = None
+    out["torchrl_bookkeeping"] = train_us - base_us - sum(out.values())
+    return {k: round(v, 1) for k, v in out.items()}
 
 
 def generator_times(count: int = 50) -> dict[str, float]:
@@ -339,6 +363,8 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     )
     result["us_per_env_step_transforms_1"] = transform_times(train1)
     result["us_per_env_step_transforms_16"] = transform_times(train16, max(steps // 16, 20))
+    result["us_per_env_step_stages_1"] = stage_times(train1, single)
+    result["us_per_env_step_stages_16"] = stage_times(train16, batched, max(steps // 16, 20))
     result["us_per_robot_step"] = component_times(plan)
     result.update(mixed_plan_figures(steps, repeat))
     result.update(generator_times())

@@ -122,14 +122,14 @@ def evaluate(
     (periodic tests). ``env`` must emit the map (``make_env(..., emit_map=True)``) unless
     ``keep="none"``.
     """
-    from torchrl.envs import StepCounter
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from mapexplore.envs.factory import find_transform
+    from mapexplore.envs.step import EpisodeStep
 
     base = env.base_env
     result = Evaluation(base.plan, eval_set, tag, files=keep != "none", source=base.source)
-    max_steps = int(find_transform(env, StepCounter).max_steps)
+    max_steps = find_transform(env, EpisodeStep).max_steps
     if isinstance(policy, torch.nn.Module):
         policy.eval()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):

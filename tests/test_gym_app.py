@@ -126,7 +126,10 @@ def test_benchmark_prints_json_line():
     assert result["generate_ms_per_plan_rooms"] > 0 and result["generate_ms_per_plan_dungeon"] > 0
     # the training env is the simulator with mapping plus transforms: slower, never faster
     assert 0 < result["train_env_ratio_1"] < 1.5 and 0 < result["train_env_ratio_16"] < 1.5
-    assert {"Reward", "EpisodeMetrics", "Features"} <= set(result["us_per_env_step_transforms_1"])
+    assert {"MappingTransform", "EpisodeStep"} == set(result["us_per_env_step_transforms_1"])
+    stages = {"episode_rules", "features", "reward", "metrics", "write", "torchrl_bookkeeping"}
+    assert set(result["us_per_env_step_stages_16"]) == stages
+    assert all(result["us_per_env_step_stages_1"][k] > 0 for k in stages - {"torchrl_bookkeeping"})
     assert f" cores, torch {torch.__version__}" in result["machine"]
     assert "torch kernels" in result["machine"]
 

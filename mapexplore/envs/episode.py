@@ -10,7 +10,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from mapexplore.envs.arrays import StepArrays, as_tensor
 from mapexplore.envs.transforms import COMPLETENESS, N_EFF, SLAM_POSE
+from mapexplore.rewards.transform import TERMS_KEY
 
 
 class MapCompletion(Transform):
@@ -23,10 +25,19 @@ class MapCompletion(Transform):
         super().__init__(in_keys=[], out_keys=["crash", "success"])
         self.threshold, self.l_min = threshold, l_min
 
-    def _flags(self, td: TensorDictBase) -> None:
-        success = td.get(COMPLETENESS) >= self.threshold
+    def flags(self, td: StepArrays) -> tuple[np.ndarray, np.ndarray]:
+        """``success`` and ``crash`` of the state ``td``, bool ``(n, 1)``."""
+        success = td.numpy(COMPLETENESS) >= np.float32(self.threshold)
+        crash = td.numpy("scan").min(axis=-1, keepdims=True) <= np.float32(self.l_min + 1e-6)
+        return success, crash
+
+    def _flags(self, td: TensorDictBase) -> torch.Tensor:
+        n = max(int(np.prod(td.batch_size)), 1)
+        success, crash = (
+            as_tensor(f, td.batch_size, td.device) for f in self.flags(StepArrays(td, n))
+        )
         td.set("success", success)
-        td.set("crash", td.get("scan").min(dim=-1, keepdim=True).values <= self.l_min + 1e-6)
+        td.set("crash", crash)
         return success
 
     def _reset(self, tensordict, tensordict_reset):
@@ -92,22 +103,31 @@ class EpisodeMetrics(Transform):
             *(f"reward_{t}" for t in self.term_names),
         ]
 
+    def totals(self, b, completeness: np.ndarray, success: np.ndarray, device=None):
+        """The ``episode`` tensordict of the running totals, the step's completeness and
+        success (``(n, 1)`` arrays); its values are ``(*b, 1)`` tensors."""
+        block = self._totals.astype(np.float32)
+        values = {k: block[:, j : j + 1] for j, k in enumerate(self._columns())}
+        values["map_completeness"] = completeness.copy()
+        values["success"] = success.copy()
+        actions = values["actions"]
+        values["pose_error_m"] = values["pose_error_m"] / np.maximum(actions, np.float32(1.0))
+        values["actions"] = actions.astype(np.int64)
+        values["n_eff_min"] = self._n_eff.astype(np.float32).reshape(-1, 1)
+        tensors = {k: as_tensor(v, b, device) for k, v in values.items()}
+        return TensorDict(tensors, batch_size=b, device=device)
+
     def _write(self, td: TensorDictBase) -> TensorDictBase:
-        """One float32 block of the running totals, split into ``(*b, 1)`` views: one
-        conversion and one tensordict per step."""
-        b = td.batch_size
-        columns = self._columns()
-        block = torch.from_numpy(self._totals.astype(np.float32)).reshape(*b, len(columns))
-        values = dict(zip(columns, block.split(1, dim=-1), strict=True))
-        values["map_completeness"] = td.get(COMPLETENESS).clone()
-        values["success"] = td.get("success").clone()
-        values["pose_error_m"] = values["pose_error_m"] / values["actions"].clamp(min=1.0)
-        values["actions"] = values["actions"].to(torch.int64)
-        values["n_eff_min"] = torch.from_numpy(self._n_eff.astype(np.float32)).reshape(*b, 1)
-        td.set("episode", TensorDict(values, batch_size=b, device=td.device))
+        n = max(int(np.prod(td.batch_size)), 1)
+        state = StepArrays(td, n)
+        totals = self.totals(
+            td.batch_size, state.numpy(COMPLETENESS), state.numpy("success"), td.device
+        )
+        td.set("episode", totals)
         return td
 
-    def _reset(self, tensordict, tensordict_reset):
+    def restart(self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase) -> None:
+        """Zero the totals of the robots being reset (all of them without ``_reset``)."""
         n = max(int(np.prod(tensordict_reset.batch_size)), 1)
         if self._totals is None or len(self._totals) != n:
             self._totals = np.zeros((n, len(self._columns())))
@@ -118,23 +138,30 @@ class EpisodeMetrics(Transform):
         if self._n_eff is None or len(self._n_eff) != n:
             self._n_eff = np.ones(n)
         self._n_eff[idx] = tensordict_reset.get(N_EFF).cpu().numpy().reshape(n)[idx]
+
+    def add(self, prev: StepArrays, nxt: StepArrays) -> None:
+        """Add one step (its ``reward``, ``crash``, motion, pose error and term shares)."""
+        n = len(self._totals)
+        step = np.zeros_like(self._totals)
+        step[:, 0] = nxt.numpy("reward")[:, 0]
+        step[:, 1] = nxt.numpy("crash")[:, 0]
+        moved = nxt.numpy("true_pose")[:, :2] - prev.numpy("true_pose")[:, :2]
+        step[:, 2] = np.hypot(moved[:, 0], moved[:, 1])
+        step[:, 3] = 1.0
+        err = nxt.numpy(SLAM_POSE)[:, :2] - nxt.numpy("true_pose")[:, :2]
+        step[:, 4] = np.hypot(err[:, 0], err[:, 1])
+        for j, t in enumerate(self.term_names):
+            step[:, 5 + j] = nxt.numpy((TERMS_KEY, t))[:, 0]
+        self._totals += step
+        self._n_eff = np.minimum(self._n_eff, nxt.numpy(N_EFF)[:, 0].reshape(n))
+
+    def _reset(self, tensordict, tensordict_reset):
+        self.restart(tensordict, tensordict_reset)
         return self._write(tensordict_reset)
 
     def _step(self, tensordict, next_tensordict):
-        n = len(self._totals)
-        get = lambda td, k: td.get(k).detach().cpu().numpy().reshape(n, -1)  # noqa: E731
-        step = np.zeros_like(self._totals)
-        step[:, 0] = get(next_tensordict, "reward")[:, 0]
-        step[:, 1] = get(next_tensordict, "crash")[:, 0]
-        moved = get(next_tensordict, "true_pose")[:, :2] - get(tensordict, "true_pose")[:, :2]
-        step[:, 2] = np.hypot(moved[:, 0], moved[:, 1])
-        step[:, 3] = 1.0
-        err = get(next_tensordict, SLAM_POSE)[:, :2] - get(next_tensordict, "true_pose")[:, :2]
-        step[:, 4] = np.hypot(err[:, 0], err[:, 1])
-        for j, t in enumerate(self.term_names):
-            step[:, 5 + j] = get(next_tensordict, ("reward_terms", t))[:, 0]
-        self._totals += step
-        self._n_eff = np.minimum(self._n_eff, get(next_tensordict, N_EFF)[:, 0])
+        n = max(int(np.prod(next_tensordict.batch_size)), 1)
+        self.add(StepArrays(tensordict, n), StepArrays(next_tensordict, n))
         return self._write(next_tensordict)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:

@@ -76,13 +76,14 @@ def make_env(
 ) -> TransformedEnv:
     """The fully transformed env of ``cfg`` (keys ``env``, ``slam``, ``reward``, ``episode``,
     ``features``): simulator → mapping → episode rules → features → ``observation`` →
-    reward. Training and evaluation use the same env; exploration noise lives in the policy.
+    reward → episode totals, the last four in one pass (:class:`EpisodeStep`). Training and
+    evaluation use the same env; exploration noise lives in the policy.
     """
     from hydra.utils import instantiate
     from omegaconf import OmegaConf
-    from torchrl.envs import StepCounter
 
     from mapexplore.envs import episode as E
+    from mapexplore.envs.step import EpisodeStep
 
     env_cfg = OmegaConf.to_container(cfg["env"], resolve=True)
     ep, feat = cfg["episode"], cfg["features"]
@@ -99,12 +100,10 @@ def make_env(
         local_map_size=int(feat.local_map_size),
         local_map_stride=int(feat.local_map_stride),
     )
-    max_steps = int(ep.max_steps)
-    env.append_transform(StepCounter(max_steps=max_steps))
-    env.append_transform(E.MapCompletion(float(ep.completeness_threshold), float(ep.l_min)))
-    env.append_transform(_features(cfg, sim, env.base_env.source.bounds))
-    env.append_transform(reward)
-    env.append_transform(E.EpisodeMetrics(list(reward.terms)))
+    rules = E.MapCompletion(float(ep.completeness_threshold), float(ep.l_min))
+    features = _features(cfg, sim, env.base_env.source.bounds)
+    metrics = E.EpisodeMetrics(list(reward.terms))
+    env.append_transform(EpisodeStep(int(ep.max_steps), rules, features, reward, metrics))
     return env
 
 
@@ -157,7 +156,8 @@ def make_envs(cfg: Mapping[str, Any], *, seed: int = 0) -> tuple[TransformedEnv,
 
 
 def find_transform(env: TransformedEnv, cls: type):
-    """The first transform of type ``cls`` in ``env`` (searching nested ``Compose``)."""
+    """The first transform of type ``cls`` in ``env``, searching nested ``Compose`` and the
+    ``components`` of a fused transform (:class:`~mapexplore.envs.step.EpisodeStep`)."""
     from torchrl.envs import Compose
 
     stack = list(env.transform) if isinstance(env.transform, Compose) else [env.transform]
@@ -167,4 +167,6 @@ def find_transform(env: TransformedEnv, cls: type):
             return t
         if isinstance(t, Compose):
             stack = list(t) + stack
+        else:
+            stack = list(getattr(t, "components", ())) + stack
     raise LookupError(f"no {cls.__name__} in the env's transforms")

@@ -16,6 +16,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from mapexplore.envs.arrays import StepArrays, as_tensor
 from mapexplore.envs.transforms import COMPLETENESS, SLAM_POSE
 from mapexplore.floorplan.model import FloorPlan
 
@@ -29,7 +30,11 @@ LIDAR, POSE, PREV_ACTION, COMPLETENESS_LEFT, STEPS_LEFT = (
 
 
 class _Feature(Transform):
-    """A transform computing ``out_key`` from the next tensordict, at reset and step alike."""
+    """A transform computing ``out_key`` from the next tensordict, at reset and step alike.
+
+    :meth:`compute` reads a :class:`~mapexplore.envs.arrays.StepArrays` of the state (and of
+    the previous one on a step, ``None`` at reset) and returns a float32 ``(n, size)`` array.
+    """
 
     size = 1
 
@@ -37,16 +42,21 @@ class _Feature(Transform):
         super().__init__(in_keys=[], out_keys=[out_key])
         self.out_key = out_key
 
-    def compute(self, td: TensorDictBase, prev: TensorDictBase | None) -> torch.Tensor:
+    def compute(self, td: StepArrays, prev: StepArrays | None) -> np.ndarray:
         raise NotImplementedError
 
+    def _write(self, td: TensorDictBase, prev: TensorDictBase | None) -> TensorDictBase:
+        n = max(int(np.prod(td.batch_size)), 1)
+        state = StepArrays(td, n)
+        value = self.compute(state, None if prev is None else StepArrays(prev, n))
+        td.set(self.out_key, as_tensor(value, td.batch_size, td.device))
+        return td
+
     def _reset(self, tensordict, tensordict_reset):
-        tensordict_reset.set(self.out_key, self.compute(tensordict_reset, None))
-        return tensordict_reset
+        return self._write(tensordict_reset, None)
 
     def _step(self, tensordict, next_tensordict):
-        next_tensordict.set(self.out_key, self.compute(next_tensordict, tensordict))
-        return next_tensordict
+        return self._write(next_tensordict, tensordict)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         b = observation_spec.shape
@@ -68,11 +78,14 @@ class LidarDownsample(_Feature):
         super().__init__(LIDAR)
         self.num_beams, self.max_range, self.in_key = num_beams, max_range, in_key
         self.size = num_beams
+        self._idx: np.ndarray | None = None
 
     def compute(self, td, prev):
-        scan = td.get(self.in_key)
-        idx = torch.linspace(0, scan.shape[-1], self.num_beams + 1)[:-1].long()
-        return scan[..., idx] / self.max_range
+        scan = td.numpy(self.in_key)
+        if self._idx is None or self._width != scan.shape[-1]:
+            self._width = scan.shape[-1]
+            self._idx = np.linspace(0, self._width, self.num_beams + 1)[:-1].astype(np.int64)
+        return scan[:, self._idx] / np.float32(self.max_range)
 
 
 class PoseFeature(_Feature):
@@ -86,11 +99,11 @@ class PoseFeature(_Feature):
     def __init__(self, bounds: tuple[float, float, float, float] | FloorPlan) -> None:
         super().__init__(POSE)
         xmin, ymin, xmax, ymax = bounds.bounds if isinstance(bounds, FloorPlan) else bounds
-        self.centre = torch.tensor([(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0])
-        self.half = torch.tensor([(xmax - xmin) / 2, (ymax - ymin) / 2, math.pi])
+        self.centre = np.array([(xmin + xmax) / 2, (ymin + ymax) / 2, 0.0], np.float32)
+        self.half = np.array([(xmax - xmin) / 2, (ymax - ymin) / 2, math.pi], np.float32)
 
     def compute(self, td, prev):
-        return (td.get(SLAM_POSE) - self.centre) / self.half
+        return (td.numpy(SLAM_POSE) - self.centre) / self.half
 
 
 class PreviousAction(_Feature):
@@ -100,13 +113,13 @@ class PreviousAction(_Feature):
 
     def __init__(self, low: np.ndarray, high: np.ndarray) -> None:
         super().__init__(PREV_ACTION)
-        self.low = torch.as_tensor(low, dtype=torch.float32)
-        self.high = torch.as_tensor(high, dtype=torch.float32)
+        self.low = np.asarray(low, dtype=np.float32)
+        self.high = np.asarray(high, dtype=np.float32)
 
     def compute(self, td, prev):
         if prev is None:
-            return torch.zeros((*td.batch_size, 2))
-        a = prev.get("action")
+            return np.zeros((td.n, 2), np.float32)
+        a = prev.numpy("action")
         return 2 * (a - self.low) / (self.high - self.low) - 1
 
 
@@ -118,18 +131,18 @@ class CompletenessRemaining(_Feature):
         self.threshold = threshold
 
     def compute(self, td, prev):
-        return self.threshold - td.get(COMPLETENESS)
+        return self.threshold - td.numpy(COMPLETENESS)
 
 
 class StepsRemaining(_Feature):
-    """``(T - t) / T`` from TorchRL's ``step_count``."""
+    """``(T - t) / T`` from the step count (``step_count``)."""
 
     def __init__(self, max_steps: int = 1000) -> None:
         super().__init__(STEPS_LEFT)
         self.max_steps = max_steps
 
     def compute(self, td, prev):
-        t = td.get("step_count").to(torch.float32)
+        t = td.numpy("step_count").astype(np.float32)
         return (self.max_steps - t) / self.max_steps
 
 
@@ -137,10 +150,9 @@ class Features(Transform):
     """The observation in one pass: each part of ``features.parts`` (thesis eq. 4.10) under
     its own key and all of them concatenated into ``observation``.
 
-    One transform instead of one per part plus a ``CatTensors``: the parts are the small
-    feature classes above, asked for their values in turn, and the env step pays for one
-    transform call. The concatenation is in the order of the parts' keys, sorted, as
-    ``CatTensors`` orders it, so checkpoints trained before keep their observation layout.
+    The parts are the small feature classes above, asked for their values in turn. The
+    concatenation is in the order of the parts' keys, sorted, as ``CatTensors`` orders it,
+    so checkpoints trained before keep their observation layout.
 
     Args:
         parts: The feature objects, in observation order.
@@ -152,11 +164,19 @@ class Features(Transform):
         self.parts, self.out_key = list(parts), out_key
         self._order = sorted(range(len(self.parts)), key=lambda i: self.parts[i].out_key)
 
-    def _write(self, td: TensorDictBase, prev: TensorDictBase | None) -> TensorDictBase:
+    def values(self, td: StepArrays, prev: StepArrays | None) -> dict[str, np.ndarray]:
+        """Every part's float32 ``(n, size)`` value by its key, and their concatenation
+        under ``out_key``."""
         values = [p.compute(td, prev) for p in self.parts]
-        for part, value in zip(self.parts, values, strict=True):
-            td.set(part.out_key, value)
-        td.set(self.out_key, torch.cat([values[i] for i in self._order], dim=-1))
+        out = {part.out_key: value for part, value in zip(self.parts, values, strict=True)}
+        out[self.out_key] = np.concatenate([values[i] for i in self._order], axis=-1)
+        return out
+
+    def _write(self, td: TensorDictBase, prev: TensorDictBase | None) -> TensorDictBase:
+        n = max(int(np.prod(td.batch_size)), 1)
+        before = None if prev is None else StepArrays(prev, n)
+        for key, value in self.values(StepArrays(td, n), before).items():
+            td.set(key, as_tensor(value, td.batch_size, td.device))
         return td
 
     def _reset(self, tensordict, tensordict_reset):

@@ -14,10 +14,14 @@ import math
 import numpy as np
 from tensordict import TensorDictBase
 
+from mapexplore.envs.arrays import StepArrays
+
 COMPLETENESS, ENTROPY, SCAN, SLAM_POSE = "map_completeness", "map_entropy", "scan", "slam_pose"
 
 
-def _get(td: TensorDictBase, key: str, n: int) -> np.ndarray:
+def _get(td: TensorDictBase | StepArrays, key: str, n: int) -> np.ndarray:
+    if isinstance(td, StepArrays):
+        return td.f64(key)  # converted once per step for all the terms
     return td.get(key).detach().cpu().numpy().reshape(n, -1).astype(np.float64)
 
 
@@ -210,9 +214,10 @@ class Curiosity(RewardTerm):
             raise RuntimeError("Curiosity.reset must run before the first step")
         pose, scan = _get(nxt, SLAM_POSE, n), _get(nxt, SCAN, n)
         ks = self.novelty_distance(scan)
+        near_wall = scan.min(axis=1) < self.wall_margin
         out = np.zeros(n)
         for i in range(n):
-            if scan[i].min() < self.wall_margin:
+            if near_wall[i]:
                 continue
             x, y = pose[i, 0], pose[i, 1]
             mem = self.memory[i]

@@ -10,6 +10,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from mapexplore.envs.arrays import as_tensor
 from mapexplore.rewards.terms import TERMS, RewardTerm
 
 TERMS_KEY = "reward_terms"
@@ -61,6 +62,49 @@ class Reward(Transform):
     def _n(self, td: TensorDictBase) -> int:
         return max(int(np.prod(td.batch_size)), 1)
 
+    def start(self, idx: np.ndarray, tensordict_reset: TensorDictBase, n: int) -> None:
+        """Start new episodes for robots ``idx`` in every term."""
+        for term in self.terms.values():
+            term.reset(idx, tensordict_reset, n)
+
+    def zero_shares(self, b, device=None) -> TensorDict:
+        """Every term's share at a reset: 0."""
+        return TensorDict(
+            {k: torch.zeros((*b, 1)) for k in self.terms}, batch_size=b, device=device
+        )
+
+    def pay(self, prev, nxt, n: int) -> np.ndarray:
+        """What a step pays: a float32 block ``(n, 1 + terms)``, the total then each term's
+        share in declaration order. ``prev`` and ``nxt`` are the step's tensordicts or their
+        :class:`~mapexplore.envs.arrays.StepArrays`."""
+        paid = {k: term.weight * term(prev, nxt, n) for k, term in self.terms.items()}
+        if self.exclusive:
+            terminal = [k for k, t in self.terms.items() if t.kind == "terminal"]
+            # priority in declaration order: map completed before crashed
+            taken = np.zeros(n, dtype=bool)
+            for k in terminal:
+                fired = self.terms[k].fired(nxt, n) & ~taken
+                paid[k] = np.where(fired, paid[k], 0.0)
+                taken |= fired
+            for k, t in self.terms.items():
+                if t.kind == "dense":
+                    paid[k] = np.where(taken, 0.0, paid[k])
+        total = sum(paid.values()) if paid else np.zeros(n)
+        block = np.empty((n, 1 + len(paid)), np.float32)
+        block[:, 0] = total
+        for j, v in enumerate(paid.values()):
+            block[:, 1 + j] = v
+        return block
+
+    def columns(self, block: np.ndarray, b, device=None) -> tuple[torch.Tensor, TensorDict]:
+        """``reward`` and the ``reward_terms`` tensordict of a :meth:`pay` block, as
+        ``(*b, 1)`` tensors sharing the block's memory."""
+        cols = [as_tensor(block[:, j : j + 1], b, device) for j in range(block.shape[1])]
+        shares = TensorDict(
+            dict(zip(self.terms, cols[1:], strict=True)), batch_size=b, device=device
+        )
+        return cols[0], shares
+
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
@@ -68,39 +112,16 @@ class Reward(Transform):
         idx = np.arange(n)
         if tensordict is not None and "_reset" in tensordict.keys():
             idx = np.nonzero(tensordict.get("_reset").reshape(n).cpu().numpy())[0]
-        for term in self.terms.values():
-            term.reset(idx, tensordict_reset, n)
-        b = tensordict_reset.batch_size
-        zeros = {k: torch.zeros((*b, 1)) for k in self.terms}
-        tensordict_reset.set(TERMS_KEY, tensordict_reset.empty().update(zeros))
+        self.start(idx, tensordict_reset, n)
+        b, dev = tensordict_reset.batch_size, tensordict_reset.device
+        tensordict_reset.set(TERMS_KEY, self.zero_shares(b, dev))
         return tensordict_reset
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         n = self._n(next_tensordict)
-        paid = {
-            k: term.weight * term(tensordict, next_tensordict, n) for k, term in self.terms.items()
-        }
-        if self.exclusive:
-            terminal = [k for k, t in self.terms.items() if t.kind == "terminal"]
-            # priority in declaration order: map completed before crashed
-            taken = np.zeros(n, dtype=bool)
-            for k in terminal:
-                fired = self.terms[k].fired(next_tensordict, n) & ~taken
-                paid[k] = np.where(fired, paid[k], 0.0)
-                taken |= fired
-            for k, t in self.terms.items():
-                if t.kind == "dense":
-                    paid[k] = np.where(taken, 0.0, paid[k])
-        total = sum(paid.values()) if paid else np.zeros(n)
-        b, dev = next_tensordict.batch_size, next_tensordict.device
-        # the total and every term's share in one float32 block, split into (*b, 1) views
-        block = np.empty((n, 1 + len(paid)), np.float32)
-        block[:, 0] = total
-        for j, v in enumerate(paid.values()):
-            block[:, 1 + j] = v
-        cols = torch.from_numpy(block).to(dev).reshape(*b, block.shape[1]).split(1, dim=-1)
-        next_tensordict.set("reward", cols[0])
-        shares = TensorDict(dict(zip(paid, cols[1:], strict=True)), batch_size=b, device=dev)
+        block = self.pay(tensordict, next_tensordict, n)
+        reward, shares = self.columns(block, next_tensordict.batch_size, next_tensordict.device)
+        next_tensordict.set("reward", reward)
         next_tensordict.set(TERMS_KEY, shares)
         return next_tensordict
 

@@ -33,5 +33,5 @@ template: |
     slam     ground_truth (default), odometry, rbpf
     logger   csv (default), wandb (offline), none
     +experiment=  reward_comparison, generalization, random_start, ddpg_vs_drqn, k_tuning, smoke,
-                  unseen_plans, unseen_plans_smoke
+                  unseen_plans, unseen_plans_smoke, fidelity (the maze comparison with the RBPF and noise)
   ${hydra.help.footer}

@@ -1,0 +1,176 @@
+"""Everything between the mapped step and the agent, in one transform.
+
+:class:`EpisodeStep` does in one pass over the batch what TorchRL's ``StepCounter`` and this
+project's :class:`~mapexplore.envs.episode.MapCompletion`,
+:class:`~mapexplore.envs.features.Features`, :class:`~mapexplore.rewards.Reward` and
+:class:`~mapexplore.envs.episode.EpisodeMetrics` do one after the other: count steps and
+truncate, end an episode at ``C``, build the observation, pay the reward, keep the episode
+totals. Each key is read from the tensordict once (:class:`~mapexplore.envs.arrays.StepArrays`)
+and the step's keys are written in one update. The composition stays in those classes (the
+feature parts of ``features.parts``, the terms of ``reward.terms``), and their values are the
+same as the transforms' one after the other (tested).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite
+from torchrl.envs.transforms import Transform
+
+from mapexplore.envs.arrays import StepArrays, as_tensor
+from mapexplore.envs.episode import EpisodeMetrics, MapCompletion
+from mapexplore.envs.features import Features
+from mapexplore.envs.transforms import COMPLETENESS
+from mapexplore.rewards.transform import TERMS_KEY, Reward
+
+STEP_COUNT = "step_count"
+
+#: The stages :attr:`EpisodeStep.profile` times, in the order they run.
+#: ``write`` is the episode totals and every tensor and tensordict the step writes.
+STAGES = ("episode_rules", "features", "reward", "metrics", "write")
+
+
+class EpisodeStep(Transform):
+    """Step count and truncation, episode rules, features, reward and episode totals.
+
+    Writes what the five transforms it replaces write: ``step_count`` and ``truncated``
+    (truncated at ``max_steps``), ``success`` and ``crash``, ``done`` and ``terminated``,
+    each feature part and ``observation``, ``reward`` and ``reward_terms``, and ``episode``.
+
+    Args:
+        max_steps: The episode's step limit ``T``.
+        rules: Success at ``C`` and the crash flag.
+        features: The observation's parts.
+        reward: The reward's terms.
+        metrics: The episode totals (built with the reward's term names).
+
+    Set :attr:`profile` to a dict to have the seconds spent in each of :data:`STAGES`
+    added to it at every step (the benchmark's per-stage figures).
+    """
+
+    def __init__(
+        self,
+        max_steps: int,
+        rules: MapCompletion,
+        features: Features,
+        reward: Reward,
+        metrics: EpisodeMetrics,
+    ) -> None:
+        if max_steps < 1:
+            raise ValueError(f"episode.max_steps must be >= 1, got {max_steps}")
+        out_keys = [STEP_COUNT, "truncated", "crash", "success", *features.out_keys, "reward"]
+        super().__init__(in_keys=[], out_keys=[*out_keys, TERMS_KEY, "episode"])
+        self.max_steps = int(max_steps)
+        self.rules, self.features, self.reward, self.metrics = rules, features, reward, metrics
+        self.profile: dict[str, float] | None = None
+
+    @property
+    def components(self) -> tuple[Transform, ...]:
+        """The transforms whose work this one does (found by ``find_transform``)."""
+        return (self.rules, self.features, self.reward, self.metrics)
+
+    # ------------------------------------------------------------------ reset and step
+    def _reset(self, tensordict, tensordict_reset):
+        b, dev = tensordict_reset.batch_size, tensordict_reset.device
+        n = max(int(np.prod(b)), 1)
+        state = StepArrays(tensordict_reset, n)
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        count = None if tensordict is None else tensordict.get(STEP_COUNT, None)
+        reset = np.ones((n, 1), bool) if reset is None else reset.cpu().numpy().reshape(n, 1)
+        if count is None:
+            count = np.zeros((n, 1), np.int64)
+        else:
+            count = np.where(reset, 0, count.cpu().numpy().reshape(n, 1))
+        state.put(STEP_COUNT, count)
+        truncated = count >= self.max_steps
+        if "truncated" in tensordict_reset.keys():
+            truncated = truncated | state.numpy("truncated")
+        success, crash = self.rules.flags(state)
+        out = {STEP_COUNT: count, "truncated": truncated, "done": truncated}
+        out["success"], out["crash"] = success, crash
+        out.update(self.features.values(state, None))
+        self.reward.start(np.nonzero(reset[:, 0])[0], tensordict_reset, n)
+        self.metrics.restart(tensordict, tensordict_reset)
+        values = {k: as_tensor(v, b, dev) for k, v in out.items()}
+        values[TERMS_KEY] = self.reward.zero_shares(b, dev)
+        values["episode"] = self.metrics.totals(b, state.numpy(COMPLETENESS), success, dev)
+        return tensordict_reset.update(values)
+
+    def _step(self, tensordict, next_tensordict):
+        clock = self.profile is not None
+        t0 = time.perf_counter() if clock else 0.0
+        b, dev = next_tensordict.batch_size, next_tensordict.device
+        n = max(int(np.prod(b)), 1)
+        prev, nxt = StepArrays(tensordict, n), StepArrays(next_tensordict, n)
+        count = prev.numpy(STEP_COUNT) + 1
+        nxt.put(STEP_COUNT, count)
+        truncated = count >= self.max_steps
+        if "truncated" in next_tensordict.keys():
+            truncated = truncated | nxt.numpy("truncated")
+        success, crash = self.rules.flags(nxt)
+        nxt.put("success", success)
+        nxt.put("crash", crash)
+        terminated = nxt.numpy("terminated") | success
+        done = nxt.numpy("done") | truncated | terminated
+        out = {STEP_COUNT: count, "truncated": truncated, "terminated": terminated, "done": done}
+        out["success"], out["crash"] = success, crash
+        t1 = time.perf_counter() if clock else 0.0
+        out.update(self.features.values(nxt, prev))
+        t2 = time.perf_counter() if clock else 0.0
+        block = self.reward.pay(prev, nxt, n)
+        nxt.put("reward", block[:, :1])
+        for j, key in enumerate(self.reward.terms, start=1):
+            nxt.put((TERMS_KEY, key), block[:, j : j + 1])
+        t3 = time.perf_counter() if clock else 0.0
+        self.metrics.add(prev, nxt)
+        t4 = time.perf_counter() if clock else 0.0
+        values = {k: as_tensor(v, b, dev) for k, v in out.items()}
+        values["reward"], values[TERMS_KEY] = self.reward.columns(block, b, dev)
+        values["episode"] = self.metrics.totals(b, nxt.numpy(COMPLETENESS), success, dev)
+        next_tensordict.update(values)
+        if clock:
+            t5 = time.perf_counter()
+            for stage, dt in zip(
+                STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4), strict=True
+            ):
+                self.profile[stage] = self.profile.get(stage, 0.0) + dt
+        return next_tensordict
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError("EpisodeStep is stateful and only runs inside an environment")
+
+    # ------------------------------------------------------------------ specs
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        b = observation_spec.shape
+        observation_spec[STEP_COUNT] = Bounded(
+            low=0, high=torch.iinfo(torch.int64).max, shape=(*b, 1), dtype=torch.int64,
+            device=observation_spec.device,
+        )  # fmt: skip
+        for part in self.components:
+            observation_spec = part.transform_observation_spec(observation_spec)
+        return observation_spec
+
+    def transform_output_spec(self, output_spec: Composite) -> Composite:
+        done_spec = output_spec["full_done_spec"]
+        shape = done_spec["done"].shape
+        for key in ("truncated", "done"):
+            done_spec[key] = Categorical(
+                2, dtype=torch.bool, device=output_spec.device, shape=shape
+            )
+        return super().transform_output_spec(output_spec)
+
+    def transform_input_spec(self, input_spec: Composite) -> Composite:
+        if input_spec["full_state_spec"] is None:
+            input_spec["full_state_spec"] = Composite(
+                shape=input_spec.shape, device=input_spec.device
+            )
+        shape = self.parent.output_spec["full_done_spec"]["done"].shape
+        input_spec["full_state_spec", STEP_COUNT] = Bounded(
+            low=0, high=torch.iinfo(torch.int64).max, shape=shape, dtype=torch.int64,
+            device=input_spec.device,
+        )  # fmt: skip
+        return input_spec

@@ -1,0 +1,82 @@
+"""The training env's one pass after mapping (EpisodeStep) writes what the transforms it
+fuses write one after the other: every key, value, dtype and spec."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from conftest import ROOT
+from hydra import compose, initialize_config_dir
+from torchrl.envs import StepCounter
+from torchrl.envs.utils import check_env_specs
+
+from mapexplore.envs.factory import find_transform, make_env
+from mapexplore.envs.step import EpisodeStep
+from mapexplore.rewards import Reward
+
+
+def _cfg(reward: str, threshold: float):
+    overrides = [
+        f"reward={reward}",
+        "env.floorplan=maze",
+        "episode.max_steps=60",
+        f"episode.completeness_threshold={threshold}",
+        "+reward.terms.idle.weight=0.5",
+        "+reward.terms.time_penalty.weight=0.01",
+    ]
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return compose("config", overrides=overrides)
+
+
+def _chained(cfg, num_envs, seed):
+    """The same env with the fused pass taken apart into its transforms, one after another."""
+    env = make_env(cfg, num_envs=num_envs, seed=seed)
+    fused = env.transform[-1]
+    assert isinstance(fused, EpisodeStep)
+    del env.transform[-1]
+    env.append_transform(StepCounter(max_steps=fused.max_steps))
+    for part in fused.components:
+        env.append_transform(part)
+    return env
+
+
+def _rollout(env, steps: int) -> list:
+    g = torch.Generator().manual_seed(0)
+    lo, hi = env.action_spec.space.low, env.action_spec.space.high
+    td, rows = env.reset(), []
+    for _ in range(steps):
+        td["action"] = lo + (hi - lo) * torch.rand(lo.shape, generator=g)
+        stepped, td = env.step_and_maybe_reset(td)
+        rows.append(stepped.clone())
+    return rows
+
+
+# threshold 0.29 ends episodes at C within 60 steps of maze; 0.45 never does, and robots crash
+@pytest.mark.parametrize(
+    "reward,threshold", [("curiosity", 0.29), ("oracle", 0.45), ("infogain", 0.45)]
+)
+@pytest.mark.parametrize("num_envs", [None, 4])
+def test_fused_pass_equals_the_transforms_one_after_another(reward, threshold, num_envs):
+    cfg = _cfg(reward, threshold)
+    fused, chained = make_env(cfg, num_envs=num_envs, seed=3), _chained(cfg, num_envs, seed=3)
+    assert fused.full_observation_spec == chained.full_observation_spec
+    assert fused.full_done_spec == chained.full_done_spec
+    assert fused.full_state_spec == chained.full_state_spec
+    a, b = torch.stack(_rollout(fused, 200)), torch.stack(_rollout(chained, 200))
+    assert set(a.keys(True, True)) == set(b.keys(True, True))
+    for key in a.keys(True, True):
+        assert a[key].dtype == b[key].dtype, key
+        assert torch.equal(a[key], b[key]), key
+    # the rollout covered what it is meant to: episodes ended, by success or by the limit
+    assert a["next", "done"].sum() >= 2
+    if threshold < 0.3:
+        assert a["next", "success"].any() and a["next", "reward_terms", "map_completed"].any()
+    else:
+        assert a["next", "truncated"].any() and a["next", "crash"].any()
+
+
+def test_fused_env_passes_torchrl_spec_checks_and_finds_its_parts():
+    env = make_env(_cfg("curiosity", 0.93), num_envs=2)
+    check_env_specs(env)
+    assert find_transform(env, Reward).terms["curiosity"].k == pytest.approx(0.8)
+    assert find_transform(env, EpisodeStep).max_steps == 60
