@@ -170,15 +170,7 @@ def _convergence(results: Path) -> Finding:
         where = f" at {spread(met.frames, _int)}" if len(met) else ""
         parts.append(f"{NAMES[method]} {len(met)}/{len(r)}{where}")
     ref = [f"{NAMES[m]} {_int(thesis.convergence(m, 'maze'))}" for m in REWARDS[:3]]
-    best = max(firsts, key=lambda m: (firsts[m][0], -firsts[m][1]))
-    fastest = min(firsts, key=lambda m: firsts[m][1])
-    verdict = (
-        "holds"
-        if best == fastest == "ddpg_curiosity"
-        else "in direction only"
-        if best == "ddpg_curiosity"
-        else "does not hold"
-    )
+    verdict = _first_verdict(firsts)
     return Finding(
         "curiosity converges first on maze (runs meeting the rule, frames at which they do)",
         "; ".join(ref) + "; baseline never",
@@ -186,6 +178,40 @@ def _convergence(results: Path) -> Finding:
         verdict,
         "results/reward_comparison_thesis_stop/runs.csv",
         "reward_comparison_thesis_stop",
+    )
+
+
+def _first_verdict(firsts: dict[str, tuple[int, float]]) -> str:
+    """Curiosity first: it meets the rule in the most runs and, on average, soonest (holds);
+    one of the two (in direction only); neither (does not hold)."""
+    most = max(n for n, _ in firsts.values())
+    soonest = min(step for _, step in firsts.values())
+    n, step = firsts["ddpg_curiosity"]
+    hits = int(n == most) + int(step == soonest)
+    return ["does not hold", "in direction only", "holds"][hits]
+
+
+def _apartment_convergence(results: Path) -> Finding:
+    """Fig. 5.4d: curiosity meets the convergence rule first on apartment (full-budget runs:
+    the first frame at which each meets it)."""
+    study = "reward_comparison_thesis"
+    c = pd.read_csv(results / study / "convergence.csv")
+    c = c[c.trained_on == "apartment"].set_index("method")
+    firsts, parts = {}, []
+    for method in REWARDS:
+        row = c.loc[method]
+        n, step = int(row.converged_once_runs), row.first_convergence_step_mean
+        firsts[method] = (n, step if n else float("inf"))
+        at = f" at {_int(step)} (mean)" if n else ""
+        parts.append(f"{NAMES[method]} {n}/{int(row.runs)}{at}")
+    ref = [f"{NAMES[m]} {_int(thesis.convergence(m, 'apartment'))}" for m in REWARDS[:3]]
+    return Finding(
+        "curiosity converges first on apartment (runs meeting the rule, mean first frame)",
+        "; ".join(ref) + "; baseline never",
+        "; ".join(parts),
+        _first_verdict(firsts),
+        f"results/{study}/convergence.csv",
+        study,
     )
 
 
@@ -339,6 +365,7 @@ def findings(results: Path) -> list[Finding]:
     return [
         _convergence(results),
         *_maze_test(results),
+        _apartment_convergence(results),
         _apartment_order(results),
         _generalisation(results),
         _random_starts(results),
