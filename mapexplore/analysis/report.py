@@ -37,7 +37,12 @@ STUDIES = [
     ("ddpg_vs_drqn_thesis", "DDPG against DRQN", "Table 5.3"),
     ("k_tuning_thesis", "Curiosity's novelty distance k and bonus α", "§4.2.4"),
     ("k_tuning_thesis_stop", "Curiosity's k, stopped at convergence", "§4.2.4"),
-    ("fidelity", "Fidelity runs: the particle filter and noise in the loop", "§5.1"),
+    (
+        "fidelity_ddpg_thesis",
+        "Fidelity: the thesis's DDPG, without this project's two additions",
+        "§5.1",
+    ),
+    ("fidelity_rbpf", "Fidelity: the particle filter and noise in the loop", "§5.1"),
 ]
 #: Shorter budgets and checks: the appendix.
 APPENDIX = [
@@ -360,11 +365,47 @@ def _frontier(results: Path) -> Finding:
     )
 
 
+def _fidelity_ddpg(results: Path) -> Finding | None:
+    """§5.1 with the thesis's own DDPG (no multi-step targets, no pre-activation penalty):
+    curiosity learns maze; fewer than 3 seeds is not settled."""
+    study = "fidelity_ddpg_thesis"
+    if not (results / study / "runs.csv").is_file():
+        return None
+    r = _runs(results, study)
+    met = r[r.stopped_at_convergence.astype(str) == "True"]
+    at_c = int((r.eval_success_rate * r.eval_episodes).round().sum())
+    ours = (
+        f"{len(met)}/{len(r)} runs meet the rule, at {spread(met.frames, _int)}; test "
+        f"{spread(r.eval_map_completeness)}, {at_c}/{int(r.eval_episodes.sum())} at C"
+    )
+    if len(r) < 3:
+        verdict = "not settled"
+    else:
+        verdict = (
+            "holds"
+            if at_c == r.eval_episodes.sum()
+            else "in direction only"
+            if at_c
+            else "does not hold"
+        )
+    ref = thesis.reported_test("ddpg_curiosity", "maze")
+    return Finding(
+        "the thesis's own DDPG with curiosity learns maze (`algo=ddpg_thesis`)",
+        f"converges at {_int(thesis.convergence('ddpg_curiosity', 'maze'))}; test "
+        f"{_fmt(ref['completeness'])}, all at C",
+        ours,
+        verdict,
+        f"results/{study}/runs.csv",
+        study,
+    )
+
+
 def findings(results: Path) -> list[Finding]:
     """Every row of the findings table, computed from ``results``."""
     return [
         _convergence(results),
         *_maze_test(results),
+        *[f for f in [_fidelity_ddpg(results)] if f is not None],
         _apartment_convergence(results),
         _apartment_order(results),
         _generalisation(results),
