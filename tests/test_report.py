@@ -49,7 +49,9 @@ def test_every_findings_cell_links_to_the_file_it_comes_from():
     main = (ANALYSIS / "REPRODUCTION.md").read_text()
     rows = _findings_rows(main)
     assert len(rows) == len(report.findings(ANALYSIS / "results"))
-    for claim, _thesis, ours, verdict in rows:
+    for claim, ref, ours, verdict in rows:
+        thesis_file = re.fullmatch(r"\[.+\]\(([^)]+)\)", ref)
+        assert thesis_file and (ANALYSIS / thesis_file.group(1)).is_file(), claim
         source = re.fullmatch(r"\[.+\]\(([^)]+)\)", ours)
         page = re.fullmatch(
             r"\[(holds|in direction only|does not hold|not settled)\]\(([^)]+)\)", verdict

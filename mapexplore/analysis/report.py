@@ -72,6 +72,8 @@ NAMES = {
 }
 REWARDS = ["ddpg_curiosity", "ddpg_infogain", "ddpg_oracle", "ddpg_baseline"]
 PLACEHOLDER = re.compile(r"\{\{([^{}]+)\}\}")
+#: Where the thesis's numbers are typed in, relative to ``analysis/``.
+THESIS_FILE = "../mapexplore/analysis/thesis.py"
 #: From this many seeds a spread is a bootstrap interval, below it the range.
 MIN_SEEDS_FOR_CI = 5
 CI_LEVEL = 95
@@ -420,7 +422,8 @@ def findings_table(results: Path) -> str:
     lines = []
     for f in findings(results):
         page = f"results/{f.study}/README.md"
-        lines.append(f"| {f.claim} | {f.thesis} | [{f.ours}]({f.source}) | [{f.verdict}]({page}) |")
+        ref = f"[{f.thesis}]({THESIS_FILE})"
+        lines.append(f"| {f.claim} | {ref} | [{f.ours}]({f.source}) | [{f.verdict}]({page}) |")
     return head + "\n".join(lines) + "\n"
 
 
