@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from mapexplore.analysis import NoRunsError, figures, load_runs, tables
+from mapexplore.analysis import NoRunsError, figures, load_runs, tables, thesis
 from mapexplore.records import BASE_COLUMNS, TAIL_COLUMNS
 
 
@@ -47,6 +47,7 @@ def _write_run(
     start="first",
     k=None,
     terms=None,
+    preset=None,
 ):
     path.mkdir(parents=True)
     df = pd.DataFrame(rows)
@@ -68,7 +69,7 @@ def _write_run(
     if terms is not None:  # added reward terms, as +reward.terms.NAME.weight=... gives
         config.setdefault("reward", {"terms": {}})["terms"].update(terms)
     (path / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
-    choices = {"hydra": {"runtime": {"choices": {"reward": reward, "algo": algo}}}}
+    choices = {"hydra": {"runtime": {"choices": {"reward": reward, "algo": preset or algo}}}}
     (path / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump(choices))
     (path / "summary.json").write_text(json.dumps({"frames": 1000}))
 
@@ -599,3 +600,16 @@ def test_reproduce_adds_a_piece_to_the_results_of_a_sweep_folder_since_lost(tmp_
         assert "torch kernels" in line  # the CPU kind, not its name alone
     finals = pd.read_csv(out / "test_performance.csv")
     assert finals.loc[finals["method"] == "frontier", "runs"].item() == 2
+
+
+def test_an_agent_preset_is_its_own_method_with_the_thesis_numbers_of_its_agent(tmp_path):
+    """``algo=ddpg_thesis`` (DDPG as the thesis ran it) is not mixed with ``algo=ddpg``."""
+    rows = [_episode("eval", 0, 600, 0.9, 0, eval_set="final")]
+    _write_run(tmp_path / "runs" / "a", rows, preset="ddpg_thesis")
+    _write_run(tmp_path / "runs" / "b", rows)
+    runs = load_runs(tmp_path / "runs").runs.set_index("run")
+    assert runs.loc["a", "method"] == "ddpg_thesis_curiosity"
+    assert runs.loc["b", "method"] == "ddpg_curiosity"
+    assert thesis.reported_test("ddpg_thesis_curiosity", "maze") == thesis.reported_test(
+        "ddpg_curiosity", "maze"
+    )

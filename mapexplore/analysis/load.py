@@ -175,6 +175,10 @@ def _run_columns(run_dir: Path, root: Path) -> dict:
         row["method"] = (
             "frontier" if row["algo"] == "frontier" else f"{row['algo']}_{row['reward_structure']}"
         )
+    variant = choices.get("algo")  # a preset of an agent (algo=ddpg_thesis is DDPG, as the thesis)
+    prefix = f"{row['algo']}_"
+    if variant not in (None, row["algo"]) and str(row["method"]).startswith(prefix):
+        row["method"] = f"{variant}_{row['method'][len(prefix) :]}"
     return row
 
 

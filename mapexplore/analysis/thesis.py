@@ -88,15 +88,21 @@ DRQN = {
 _ENV_KEYS = ("completeness_env1", "completeness_env2", "success_env1", "success_env2")
 
 
+def _thesis_method(method: str) -> str:
+    """``ddpg_thesis_<reward>`` (the thesis's own DDPG preset) is the thesis's ``ddpg_<reward>``."""
+    return "ddpg_" + method[len("ddpg_thesis_") :] if method.startswith("ddpg_thesis_") else method
+
+
 def convergence(method: str, plan: str) -> float | None:
-    return CONVERGENCE.get((method, plan))
+    return CONVERGENCE.get((_thesis_method(method), plan))
 
 
 def reported_test(method: str, plan: str) -> dict | None:
-    return TEST.get((method, plan))
+    return TEST.get((_thesis_method(method), plan))
 
 
 def generalization(method, env1, env2, start: str | None = None) -> dict | None:
+    method = _thesis_method(method)
     if start is not None and (method, env1, env2, start) in RANDOM_START:
         return dict(zip(_ENV_KEYS, RANDOM_START[(method, env1, env2, start)], strict=True))
     ref = GENERALIZATION.get((method, env1, env2))
