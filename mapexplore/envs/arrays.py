@@ -3,8 +3,7 @@
 The per-step transforms read the same few keys many times (the scan for the crash flag, the
 crash penalty and curiosity's wall margin; the SLAM pose for the features, curiosity, the idle
 term and the pose error). :class:`StepArrays` reads each key from the tensordict once and
-converts it to numpy once; it answers ``get`` as a tensordict does, so a feature or a reward
-term takes either.
+converts it to numpy once; a reward term takes either it or the tensordict.
 """
 
 from __future__ import annotations
