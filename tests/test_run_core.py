@@ -105,6 +105,32 @@ def test_a_run_killed_mid_episode_goes_on_with_its_episodes(tmp_path, whole):
     assert steps == _scalar_steps(whole)  # each step logged once, none lost
 
 
+def test_a_checkpoint_of_other_code_goes_on_with_new_episodes(tmp_path, whole):
+    """An env snapshot is only loaded by the code that pickled it: a checkpoint written by
+    other code keeps its weights, replay and counters, and its robots start new episodes."""
+    import os
+
+    import torch
+
+    out = tmp_path / "run"
+    env = {**os.environ, "MAPEXPLORE_KILL_AFTER_CHECKPOINT": "200"}
+    assert run_app(*SMOKE, f"hydra.run.dir={out}", *LONG, env=env).returncode == -9
+    ckpt = torch.load(out / "latest.pt", weights_only=False)
+    assert ckpt["code"] and ckpt["env_state"] is not None
+    torch.save({**ckpt, "code": "other"}, out / "latest.pt")
+    done = _app(out, *LONG)
+    _ok(done)
+    text = done.stderr + done.stdout
+    assert "at frame 200" in text and "written by other mapexplore code" in text
+    rows = _rows(out)
+    before = [r for r in _rows(whole) if int(r["env_steps"]) <= 200]
+    assert rows[: len(before)] == before
+    train = [int(r["episode"]) for r in rows if r["phase"] == "train"]
+    assert train == list(range(len(train))) and len(train) > len(before)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == json.loads((whole / "summary.json").read_text())["frames"]
+
+
 def test_a_sweep_job_killed_after_its_first_checkpoint_ends_with_its_episodes(tmp_path, whole):
     sweep = tmp_path / "sweep"
     import os

@@ -10,6 +10,7 @@ run's files are written by its :class:`~mapexplore.run.recorder.RunDir`.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import logging
 import os
@@ -19,6 +20,8 @@ import signal
 import time
 import weakref
 from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -128,6 +131,19 @@ class _Unpickler(pickle.Unpickler):
         return None
 
 
+@cache
+def code_fingerprint() -> str:
+    """A hash of the package's simulation code (everything but the analysis): a pickled
+    env snapshot is only loaded by the code that wrote it."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha1()
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root)
+        if rel.parts[0] != "analysis":
+            digest.update(str(rel).encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
 def dump_snapshot(obj) -> bytes:
     buf = io.BytesIO()
     _Pickler(buf).dump(obj)
@@ -231,6 +247,14 @@ class TrainingRun:
         check_checkpoint(ckpt, p.name, p.obs_dim, self.run.path / "latest.pt")
         p.agent.load_state_dict(ckpt["agent"])
         self.run.load_replay(ckpt, p.buffer)
+        if ckpt.get("code") != code_fingerprint() and ckpt.get("env_state") is not None:
+            log.warning(
+                "%s was written by other mapexplore code: the weights, replay and counters "
+                "go on, the envs start new episodes",
+                self.run.path / "latest.pt",
+            )
+            ckpt = {**ckpt, "env_state": None, "eval_env_state": None}
+            self.checkpoint = ckpt
         if ckpt.get("eval_env_state") is not None:  # the test env goes on as it was, too
             p.eval_env = load_snapshot(ckpt["eval_env_state"])
         self.state.load_state_dict(ckpt["run_state"])
@@ -265,6 +289,7 @@ class TrainingRun:
             **self._payload(),
             "run_state": s.state_dict(),
             "env_state": collector.snapshot() if collector is not None else None,
+            "code": code_fingerprint(),
             "eval_env_state": dump_snapshot(self.parts.eval_env),
             "scalar_lines": self.run.scalar_lines(),
         }
