@@ -124,6 +124,20 @@ def traversal_costs(
 
 
 @dataclass
+class Candidates:
+    """The goals a decision chooses from, nearest first: each reachable frontier region's
+    closest cell ``goals`` (row, col), its path length ``lengths`` (m; ``cells`` in cell
+    units) and region size ``sizes`` (m), and the search ``mcp`` whose traceback gives each
+    path."""
+
+    goals: list[tuple[int, int]]
+    lengths: np.ndarray
+    cells: np.ndarray
+    sizes: np.ndarray
+    mcp: object
+
+
+@dataclass
 class _Plan:
     goal: tuple[int, int]
     path: np.ndarray  # (k, 2) world xy
@@ -187,8 +201,9 @@ class FrontierExplorer:
         return (d < self.params.blacklist_radius).any(axis=1)
 
     # ------------------------------------------------------------------ planning
-    def plan(self, ternary: np.ndarray, pose: np.ndarray) -> _Plan | None:
-        """Choose a goal and a path to it, or ``None`` when no reachable frontier is left."""
+    def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
+        """The reachable frontier regions, each by its closest reachable cell not near a
+        blacklisted goal, nearest first; ``None`` when none is left."""
         from skimage.graph import MCP_Geometric
 
         p, res = self.params, self.grid.resolution
@@ -211,7 +226,7 @@ class FrontierExplorer:
         cost[rs[near], cs[near]] = np.minimum(cost[rs[near], cs[near]], 1.0 + p.wall_cost)
         mcp = MCP_Geometric(cost, fully_connected=True)
         dist, _ = mcp.find_costs([(r0, c0)])
-        best = None
+        goals, lengths, sizes = [], [], []
         for region in find_frontiers(ternary, res, p.min_frontier_size):
             d = dist[region.rows, region.cols]
             reachable = np.isfinite(d)
@@ -222,14 +237,52 @@ class FrontierExplorer:
             if not reachable.any():
                 continue
             k = int(np.argmin(np.where(reachable, d, np.inf)))
-            score = p.potential_scale * d[k] * res - p.gain_scale * region.size_m
-            if best is None or score < best[0]:
-                best = (score, (int(region.rows[k]), int(region.cols[k])), d[k] * res)
-        if best is None:
+            goals.append((int(region.rows[k]), int(region.cols[k])))
+            lengths.append(d[k])
+            sizes.append(region.size_m)
+        if not goals:
             return None
-        _, goal, length = best
-        path = np.asarray(mcp.traceback(goal))
-        return _Plan(goal, self._xy(path[:, 0], path[:, 1]), length, self._step)
+        order = np.argsort(lengths, kind="stable")
+        return Candidates(
+            [goals[i] for i in order],
+            np.asarray(lengths)[order] * res,
+            np.asarray(lengths)[order],
+            np.asarray(sizes)[order],
+            mcp,
+        )
+
+    def choose(self, cands: Candidates) -> int:
+        """The explore_lite utility: the candidate of least ``potential_scale * distance -
+        gain_scale * size`` (the largest region of equal score)."""
+        p = self.params
+        score = p.potential_scale * cands.cells * self.grid.resolution - p.gain_scale * cands.sizes
+        best = np.flatnonzero(score == score.min())
+        return int(best[np.argmax(cands.sizes[best])])
+
+    def commit(self, cands: Candidates, k: int) -> _Plan:
+        """Drive to candidate ``k``: its path, keeping the progress clock of the goal it
+        replaces when that one was within ``blacklist_radius``."""
+        goal = cands.goals[k]
+        path = np.asarray(cands.mcp.traceback(goal))
+        new = _Plan(goal, self._xy(path[:, 0], path[:, 1]), float(cands.lengths[k]), self._step)
+        old = self._plan
+        if old is not None:
+            moved = math.dist(self._xy(*new.goal), self._xy(*old.goal))
+            if moved < self.params.blacklist_radius:  # the same target: keep its progress
+                new.best_distance = old.best_distance
+                new.last_progress_step = old.last_progress_step
+                new.known_cells = old.known_cells
+        self._plan, self._planned_at = new, self._step
+        return new
+
+    def plan(self, ternary: np.ndarray, pose: np.ndarray) -> _Plan | None:
+        """Choose a goal (:meth:`choose`) and drive to it; ``None`` when no reachable
+        frontier is left."""
+        cands = self.candidates(ternary, pose)
+        if cands is None:
+            self._plan, self._planned_at = None, self._step
+            return None
+        return self.commit(cands, self.choose(cands))
 
     def _path_blocked(self, ternary: np.ndarray) -> bool:
         if self._plan is None or not len(self._plan.path):
@@ -240,33 +293,38 @@ class FrontierExplorer:
         return bool((ternary[rows, cols] == OCCUPIED).any())
 
     # ------------------------------------------------------------------ control
+    def due(self, ternary: np.ndarray, pose: np.ndarray) -> bool:
+        """Whether to choose a goal again: none yet, it is reached or no longer a frontier,
+        ``planner_every`` steps have passed, or a newly seen wall blocks its path."""
+        old = self._plan
+        return (
+            old is None
+            or math.hypot(*(old.path[-1] - (float(pose[0]), float(pose[1]))))
+            < self.params.goal_tolerance
+            or not frontier_mask(ternary)[old.goal]
+            or self._step - self._planned_at >= self.params.planner_every
+            or self._path_blocked(ternary)
+        )
+
     def control(self, ternary: np.ndarray, pose: np.ndarray) -> np.ndarray:
         """One decision: the (v, ω) setpoint for the current map and pose estimate."""
-        p = self.params
         self._step += 1
+        if self.due(ternary, pose):
+            self.plan(ternary, pose)
+        while self._plan is not None:
+            action = self.follow(ternary, pose)
+            if action is not None:
+                return action
+            self.plan(ternary, pose)  # the goal was blacklisted: the next one
+        self.finished = True
+        self.goal_xy, self.path_xy = None, np.zeros((0, 2))
+        return np.zeros(2)
+
+    def follow(self, ternary: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
+        """The setpoint towards the current goal; ``None`` (and the goal blacklisted) when
+        for ``progress_timeout`` steps neither the path shrank nor the map grew."""
+        p, plan = self.params, self._plan
         x, y, yaw = (float(v) for v in pose)
-        old = self._plan
-        if (
-            old is None
-            or math.hypot(*(old.path[-1] - (x, y))) < p.goal_tolerance
-            or not frontier_mask(ternary)[old.goal]
-            or self._step - self._planned_at >= p.planner_every
-            or self._path_blocked(ternary)
-        ):
-            new = self.plan(ternary, pose)
-            self._planned_at = self._step
-            if new is not None and old is not None:
-                moved = math.dist(self._xy(*new.goal), self._xy(*old.goal))
-                if moved < p.blacklist_radius:  # the same target: keep its progress clock
-                    new.best_distance = old.best_distance
-                    new.last_progress_step = old.last_progress_step
-                    new.known_cells = old.known_cells
-            self._plan = new
-        plan = self._plan
-        if plan is None:
-            self.finished = True
-            self.goal_xy, self.path_xy = None, np.zeros((0, 2))
-            return np.zeros(2)
         remaining = _remaining(plan.path, x, y)
         known = int(np.count_nonzero(ternary != UNKNOWN))
         new_area = (known - plan.known_cells) * self.grid.resolution**2
@@ -278,8 +336,7 @@ class FrontierExplorer:
         elif self._step - plan.last_progress_step > p.progress_timeout:
             self.blacklist.append(tuple(self._xy(*plan.goal)))
             self._plan = None
-            self._step -= 1
-            return self.control(ternary, pose)
+            return None
         self.goal_xy, self.path_xy = tuple(plan.path[-1]), plan.path
         return self._pursue(plan.path, x, y, yaw)
 
