@@ -58,8 +58,11 @@ class AgentSource:
 
         from mapexplore.envs.factory import make_env
 
-        env = self.agent_cls.prepare_env(make_env(cfg, seed=seed, emit_map=True), self.params)
-        env.append_transform(InitTracker())  # recurrent policies read is_init
+        if hasattr(self.agent_cls, "test_env"):  # its own control-level policy
+            return self.agent_cls.test_env(cfg, self.params, self.agent, seed)
+        else:
+            env = self.agent_cls.prepare_env(make_env(cfg, seed=seed, emit_map=True), self.params)
+            env.append_transform(InitTracker())  # recurrent policies read is_init
         obs_dim = env.observation_spec["observation"].shape[-1]
         if obs_dim != self.obs_dim:
             raise CheckpointError(
@@ -136,9 +139,11 @@ def load_source(cfg: DictConfig, asked_algo: str | None = None):
             f"checkpoint={path} is a {name!r} agent but algo={asked_algo} was given; drop "
             f"algo= (the checkpoint says which agent it is) or give algo={name}"
         )
-    probe = agent_cls.prepare_env(
-        make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=0), params
-    )
+    single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
+    if hasattr(agent_cls, "build_env"):
+        probe = agent_cls.build_env(single, params, 0, None, False)
+    else:
+        probe = agent_cls.prepare_env(make_env(single, seed=0), params)
     obs_dim = probe.observation_spec["observation"].shape[-1]
     check_checkpoint(state, name, obs_dim, path)
     agent = agent_cls(obs_dim, probe.action_spec, params, pick_device("cpu"))

@@ -141,8 +141,10 @@ class EpisodeWriter:
                 "success": int(success),
                 "end_reason": end_reason or ("success" if success else "truncated"),
                 "reward": round(float(ep["reward"].item()), 6),
-                **{
+                **{  # blank for a term the step's env does not pay (goal_dqn's tests)
                     f"reward_{t}": round(float(ep[f"reward_{t}"].item()), 6)
+                    if f"reward_{t}" in ep.keys()
+                    else ""
                     for t in self.term_names
                 },
                 "crash_steps": int(ep["crash_steps"].item()),

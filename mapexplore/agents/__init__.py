@@ -1,13 +1,15 @@
-"""Agents: DDPG (the thesis's), DQN and DRQN; ``AGENTS`` maps ``algo.name`` to (agent, params)."""
+"""Agents: DDPG (the thesis's), DQN, DRQN and the goal-choosing DQN (goal_dqn); ``AGENTS`` maps ``algo.name`` to (agent, params)."""
 
 from mapexplore.agents.ddpg import DDPGAgent, DDPGParams
 from mapexplore.agents.dqn import DQNAgent, DQNParams
 from mapexplore.agents.drqn import DRQNAgent, DRQNParams
+from mapexplore.agents.goal_dqn import GoalDQNAgent, GoalDQNParams
 
 AGENTS = {
     "ddpg": (DDPGAgent, DDPGParams),
     "dqn": (DQNAgent, DQNParams),
     "drqn": (DRQNAgent, DRQNParams),
+    "goal_dqn": (GoalDQNAgent, GoalDQNParams),
 }
 
 __all__ = [
@@ -18,4 +20,6 @@ __all__ = [
     "DQNParams",
     "DRQNAgent",
     "DRQNParams",
+    "GoalDQNAgent",
+    "GoalDQNParams",
 ]

@@ -134,7 +134,10 @@ class Candidates:
     lengths: np.ndarray
     cells: np.ndarray
     sizes: np.ndarray
-    mcp: object
+    mcp: object | None
+
+    def __getstate__(self) -> dict:  # the search does not pickle: a snapshot searches again
+        return {**self.__dict__, "mcp": None}
 
 
 @dataclass
@@ -293,15 +296,16 @@ class FrontierExplorer:
         return bool((ternary[rows, cols] == OCCUPIED).any())
 
     # ------------------------------------------------------------------ control
-    def due(self, ternary: np.ndarray, pose: np.ndarray) -> bool:
-        """Whether to choose a goal again: none yet, it is reached or no longer a frontier,
-        ``planner_every`` steps have passed, or a newly seen wall blocks its path."""
+    def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
+        """Whether to choose a goal again: none yet, it is reached or (with ``seen``) no
+        longer a frontier, ``planner_every`` steps have passed, or a newly seen wall blocks
+        its path."""
         old = self._plan
         return (
             old is None
             or math.hypot(*(old.path[-1] - (float(pose[0]), float(pose[1]))))
             < self.params.goal_tolerance
-            or not frontier_mask(ternary)[old.goal]
+            or (seen and not frontier_mask(ternary)[old.goal])
             or self._step - self._planned_at >= self.params.planner_every
             or self._path_blocked(ternary)
         )

@@ -23,6 +23,7 @@ from mapexplore.agents.ddpg import DDPGParams
 from mapexplore.agents.dqn import DQNParams
 from mapexplore.agents.drqn import DRQNParams
 from mapexplore.agents.frontier import FrontierParams
+from mapexplore.agents.goal_dqn import GoalDQNParams
 from mapexplore.errors import ConfigError
 from mapexplore.rollout import WallFollowerParams
 from mapexplore.sensors.lidar import LidarParams
@@ -126,6 +127,8 @@ class EnvConfig:
 @dataclass
 class TrainConfig:
     num_envs: int = ranged(4, at_least(1), "robots per collector step")
+    #: the plans of the periodic tests (null: env.floorplan), e.g. gen:rooms/val
+    val_floorplan: Optional[str] = None
 
 
 @dataclass
@@ -202,6 +205,7 @@ ALGO_SCHEMAS = {
         ("ddpg", DDPGParams),
         ("dqn", DQNParams),
         ("drqn", DRQNParams),
+        ("goal_dqn", GoalDQNParams),
         ("frontier", FrontierParams),
         ("wall_follower", WallFollowerParams),
     )

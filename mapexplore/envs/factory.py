@@ -160,6 +160,7 @@ def find_transform(env: TransformedEnv, cls: type):
     ``components`` of a fused transform (:class:`~mapexplore.envs.step.EpisodeStep`)."""
     from torchrl.envs import Compose
 
+    env = getattr(env, "control_env", env)  # a decision env: its control env's transforms
     stack = list(env.transform) if isinstance(env.transform, Compose) else [env.transform]
     while stack:
         t = stack.pop(0)

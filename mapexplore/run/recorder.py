@@ -177,7 +177,7 @@ class RunDir:
         from mapexplore.rewards import Reward
 
         plan, source = env.base_env.plan, env.base_env.source
-        terms = list(find_transform(env, Reward).terms)
+        terms = getattr(env, "reward_terms", None) or list(find_transform(env, Reward).terms)
         return self.episodes(terms, plan.name, [s.name for s in plan.starts], seed, source)
 
     # ------------------------------------------------------------------ checkpoints

@@ -56,6 +56,8 @@ KEEP = (
     "steps_to_next_obs",  # n-step returns (algo.n_steps > 1)
 )
 #: What recurrent agents also need: their state, reset flags and trajectory ids.
+#: The action mask of agents over masked choices (goal_dqn), for the target's max.
+MASK_KEYS = ("action_mask", ("next", "action_mask"))
 RECURRENT_KEYS = (
     "is_init",
     ("next", "is_init"),
@@ -83,6 +85,11 @@ class Parts:
     buffer: Any
     multistep: Any
     device: torch.device
+    eval_policy: Any = None  # what tests run in eval_env (default: the agent's)
+
+    def __post_init__(self) -> None:
+        if self.eval_policy is None:
+            self.eval_policy = self.agent.eval_policy
 
 
 def make_train_env(cfg: DictConfig, agent_cls, params, seed: int, num_envs: int | None, **kw):
@@ -91,6 +98,8 @@ def make_train_env(cfg: DictConfig, agent_cls, params, seed: int, num_envs: int 
 
     from mapexplore.envs.factory import make_env
 
+    if hasattr(agent_cls, "build_env"):  # an agent with an env of its own (goal decisions)
+        return agent_cls.build_env(cfg, params, seed, num_envs, kw.get("emit_map", False))
     env = agent_cls.prepare_env(make_env(cfg, seed=seed, num_envs=num_envs, **kw), params)
     env.append_transform(InitTracker())  # recurrent policies read is_init
     return env
@@ -106,16 +115,24 @@ def make_parts(cfg: DictConfig, seed: int, device: torch.device) -> Parts:
     )
     env = make_train_env(cfg, agent_cls, params, seed, int(cfg.train.num_envs))
     single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
-    eval_env = make_train_env(single, agent_cls, params, seed + 10_000, None, emit_map=True)
+    if cfg.train.val_floorplan is not None:  # periodic tests on held-out plans
+        single = OmegaConf.merge(single, {"env": {"floorplan": cfg.train.val_floorplan}})
     obs_dim = env.observation_spec["observation"].shape[-1]
     agent = agent_cls(obs_dim, env.action_spec, params, device)
     agent.eval_policy.eval()
+    tester = None
+    if hasattr(agent_cls, "test_env"):  # tested at the control level (goal decisions)
+        eval_env, tester = agent_cls.test_env(single, params, agent, seed + 10_000)
+    else:
+        eval_env = make_train_env(single, agent_cls, params, seed + 10_000, None, emit_map=True)
     buffer = agent.make_buffer(min(params.buffer_size, int(cfg.budget.frames)), device)
     # n-step returns: TorchRL's MultiStep sums n discounted rewards per transition and the
     # value estimator discounts the bootstrap by gamma ** steps_to_next_obs
     n_steps = int(getattr(params, "n_steps", 1))
     multistep = MultiStep(params.gamma, n_steps) if n_steps > 1 else None
-    return Parts(name, agent_cls, params, agent, env, eval_env, obs_dim, buffer, multistep, device)
+    return Parts(
+        name, agent_cls, params, agent, env, eval_env, obs_dim, buffer, multistep, device, tester
+    )
 
 
 class _Pickler(pickle.Pickler):
@@ -370,7 +387,7 @@ class TrainingRun:
         n = data.numel()
         s.frames += n
         stored = p.multistep(data) if p.multistep is not None else data
-        p.buffer.extend(stored.reshape(-1).select(*KEEP, *RECURRENT_KEYS, strict=False))
+        p.buffer.extend(stored.reshape(-1).select(*KEEP, *RECURRENT_KEYS, *MASK_KEYS, strict=False))
         p.agent.noise_step(n)
         s.recent += self.writer.write_finished(data, "train", s.frames)
         s.recent = s.recent[-max(20, self.stop_after or 0) :]
@@ -416,7 +433,7 @@ class TrainingRun:
         p, s = self.parts, self.state
         s.next_eval += int(self.budget.eval_every)
         episodes = int(self.budget.eval_episodes_periodic)
-        result = evaluate(p.agent.eval_policy, p.eval_env, episodes, "periodic", keep="none")
+        result = evaluate(p.eval_policy, p.eval_env, episodes, "periodic", keep="none")
         rows = self.run.record_evaluation(result, self.writer, s.frames, gif="none")
         score = mean_of(rows, "map_completeness")
         score = -1.0 if score is None else score
@@ -462,7 +479,7 @@ class TrainingRun:
         p.eval_env.set_seed(self.seed + 10_000)  # afresh, so a resumed run tests the same way
         gif = str(self.cfg.eval.gif)
         keep = "all" if gif == "all" else "best"
-        result = evaluate(p.agent.eval_policy, p.eval_env, int(self.budget.eval_episodes),
+        result = evaluate(p.eval_policy, p.eval_env, int(self.budget.eval_episodes),
                           "final", keep=keep)  # fmt: skip
         rows = self.run.record_evaluation(result, self.writer, self.state.frames, gif)
         final = mean_of(rows, "map_completeness")

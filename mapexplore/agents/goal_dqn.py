@@ -1,0 +1,186 @@
+"""A learned explorer that chooses goals on the map: DQN over masked frontier candidates.
+
+The env is a :class:`~mapexplore.envs.decision.DecisionEnv`: one step is one goal decision,
+the frontier explorer's planner and pure pursuit drive there. The Q-network scores every
+candidate slot from its features and a context pooled over all candidates (a DeepSets
+network: a shared embedding per candidate, the masked mean and max of the embeddings, a
+shared head), so it sees each goal against the others. Empty slots are masked
+(``action_mask``) in the greedy choice, in epsilon-greedy exploration and in the target's
+max (TorchRL's ``QValueActor`` and ``EGreedyModule`` read the mask).
+
+DQN rather than PPO: each decision costs tens of control steps and a path search, so the
+samples are dear, and replay reuses each one many times; the run core's replay buffer,
+its resume and its periodic tests apply as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictSequential
+from torchrl.data import Categorical
+from torchrl.modules import MLP, EGreedyModule, QValueActor
+from torchrl.objectives import DQNLoss, SoftUpdate
+
+from mapexplore.agents.dqn import QLearner
+from mapexplore.agents.replay import uniform_buffer
+
+
+@dataclass(frozen=True)
+class GoalDQNParams:
+    """Hyper-parameters; field names match ``conf/algo/goal_dqn.yaml``."""
+
+    hidden: int = 128
+    lr: float = 3e-4
+    tau: float = 0.01
+    gamma: float = 0.98
+    batch_size: int = 128
+    buffer_size: int = 100_000
+    eps_init: float = 1.0
+    eps_end: float = 0.05
+    eps_annealing_steps: int = 5_000
+    max_candidates: int = 16
+    decide_every: int = 25
+    reward_path: float = 1.0
+    reward_success: float = 5.0
+    reward_stall: float = 1.0
+    stall_area_m2: float = 0.5
+    min_frontier_size: float = 0.3
+    progress_timeout: int = 50
+
+    def __post_init__(self) -> None:
+        if self.max_candidates < 1 or self.decide_every < 1:
+            raise ValueError("max_candidates and decide_every must be at least 1")
+
+
+class CandidateScorer(torch.nn.Module):
+    """Q-values ``(*b, K)`` of a flattened ``(*b, K * F)`` candidate observation; feature 0
+    of each slot is 1 for a goal and 0 for an empty slot."""
+
+    def __init__(self, k: int, f: int, hidden: int, device=None) -> None:
+        super().__init__()
+        self.k, self.f = k, f
+        self.embed = MLP(in_features=f, out_features=hidden, num_cells=[hidden],
+                         activation_class=torch.nn.ReLU, device=device)  # fmt: skip
+        self.head = MLP(in_features=3 * hidden, out_features=1, num_cells=[hidden, hidden],
+                        activation_class=torch.nn.ReLU, device=device)  # fmt: skip
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        x = observation.unflatten(-1, (self.k, self.f))
+        valid = x[..., :1]
+        e = torch.relu(self.embed(x))
+        count = valid.sum(-2, keepdim=True).clamp(min=1.0)
+        mean = (e * valid).sum(-2, keepdim=True) / count
+        top = (e * valid - (1 - valid) * 1e4).amax(-2, keepdim=True).clamp(min=0.0)
+        ctx = torch.cat([mean, top], -1).expand(*e.shape[:-1], -1)
+        return self.head(torch.cat([e, ctx], -1)).squeeze(-1)
+
+
+class GoalDQNAgent(QLearner):
+    """Candidate scorer, masked epsilon-greedy exploration, DQN loss and target network."""
+
+    name = "goal_dqn"
+
+    def __init__(self, obs_dim: int, action_spec, params: GoalDQNParams, device) -> None:
+        from mapexplore.envs.decision import CANDIDATE_FEATURES
+
+        self.params = params
+        k, f = params.max_candidates, len(CANDIDATE_FEATURES)
+        if obs_dim != k * f:
+            raise ValueError(f"a goal observation has {k} x {f} values, got {obs_dim}")
+        self.scorer = net = CandidateScorer(k, f, params.hidden, device)
+        one = Categorical(k, shape=(), dtype=torch.int64, device=device)  # one robot's
+        self.qnet = QValueActor(net, in_keys=["observation"], spec=one,
+                                action_mask_key="action_mask")  # fmt: skip
+        self.egreedy = EGreedyModule(
+            spec=action_spec.clone(),
+            eps_init=params.eps_init,
+            eps_end=params.eps_end,
+            annealing_num_steps=params.eps_annealing_steps,
+            action_mask_key="action_mask",
+            device=device,
+        )
+        self.explore = TensorDictSequential(self.qnet, self.egreedy)
+        self.eval_policy = self.qnet
+        self.loss = DQNLoss(self.qnet, delay_value=True, action_space="categorical")
+        self.loss.make_value_estimator(gamma=params.gamma)
+        self.target_updater = SoftUpdate(self.loss, tau=params.tau)
+        self.optim = torch.optim.Adam(self.loss.parameters(), lr=params.lr)
+
+    def make_buffer(self, size: int, device: torch.device):
+        return uniform_buffer(size, self.params.batch_size, device)
+
+    @staticmethod
+    def prepare_env(env, params: GoalDQNParams):
+        return env
+
+    @staticmethod
+    def build_env(cfg, params: GoalDQNParams, seed: int, num_envs: int | None, emit_map: bool):
+        """A :class:`DecisionEnv` over ``num_envs`` control envs of ``cfg`` (one robot and
+        seed each; ``None``: one robot, unbatched)."""
+        from omegaconf import OmegaConf
+
+        from mapexplore.agents.frontier import FrontierExplorer
+        from mapexplore.envs.decision import DecisionEnv, GoalReward
+        from mapexplore.envs.factory import make_env
+
+        single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
+        n = 1 if num_envs is None else int(num_envs)
+        envs = [make_env(single, seed=seed + 100_003 * i, emit_map=True) for i in range(n)]
+        robot, explore, sensor_range = _explorer_params(cfg, params)
+        explorers = [FrontierExplorer(e.base_env.source.frame, *robot, explore) for e in envs]
+        reward = GoalReward(params.reward_path, params.reward_success, params.reward_stall,
+                            params.stall_area_m2)  # fmt: skip
+        return DecisionEnv(
+            envs,
+            explorers,
+            reward,
+            max_candidates=params.max_candidates,
+            decide_every=params.decide_every,
+            batched=num_envs is not None,
+            emit_map=emit_map,
+            sensor_range=sensor_range,
+        )
+
+    @staticmethod
+    def test_env(cfg, params: GoalDQNParams, agent: GoalDQNAgent, seed: int):
+        """The control env of ``cfg`` (one robot, with its map) and the learned choice
+        driving it (:class:`GoalExplorer`): how tests run it, like the frontier entrants."""
+        from omegaconf import OmegaConf
+
+        from mapexplore.envs.decision import GoalExplorer
+        from mapexplore.envs.factory import make_env
+
+        env = make_env(OmegaConf.merge(cfg, {"env": {"num_envs": None}}), seed=seed,
+                       emit_map=True)  # fmt: skip
+        robot, explore, sensor_range = _explorer_params(cfg, params)
+        explorer = GoalExplorer(
+            env.base_env.source.frame,
+            *robot,
+            explore,
+            qnet=agent.scorer,
+            max_candidates=params.max_candidates,
+            sensor_range=sensor_range,
+        )
+        return env, explorer
+
+
+def _explorer_params(cfg, params: GoalDQNParams):
+    """``((radius, max_linear, max_angular), FrontierParams, lidar range)`` of ``cfg``: the
+    planner and pursuit of the nearest-frontier explorer, re-planned every
+    ``decide_every`` steps."""
+    from omegaconf import OmegaConf
+
+    from mapexplore.agents.frontier import FrontierParams
+    from mapexplore.envs.factory import make_sim_params
+
+    sim = make_sim_params(OmegaConf.to_container(cfg.env, resolve=True))
+    explore = FrontierParams(
+        min_frontier_size=params.min_frontier_size,
+        progress_timeout=params.progress_timeout,
+        gain_scale=0.0,
+        planner_every=params.decide_every,
+    )
+    robot = (sim.robot.radius, sim.robot.max_linear, sim.robot.max_angular)
+    return robot, explore, sim.lidar.max_range
