@@ -1,4 +1,5 @@
-"""Agents: DDPG (the thesis's), DQN, DRQN and the goal-choosing DQN (goal_dqn); ``AGENTS`` maps ``algo.name`` to (agent, params)."""
+"""Agents: DDPG (the thesis's), DQN, DRQN and the goal-choosing DQN (``goal_dqn``):
+``AGENTS`` maps ``algo.name`` to (agent, params)."""
 
 from mapexplore.agents.ddpg import DDPGAgent, DDPGParams
 from mapexplore.agents.dqn import DQNAgent, DQNParams

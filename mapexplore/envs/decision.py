@@ -5,9 +5,9 @@ Each step of :class:`DecisionEnv` is one macro-action. The policy picks one of u
 nearest first: :meth:`FrontierExplorer.candidates`); the frontier explorer's planner and
 pure pursuit drive the robot there in the control env underneath (the full env of
 :func:`~mapexplore.envs.factory.make_env`, its own robot and seed per robot of the batch).
-The decision ends when the goal is reached, a newly seen wall blocks its path, ``decide_every`` control steps have passed,
-or it made no progress for ``progress_timeout`` steps (then it is blacklisted); or when the
-control episode ends (at C, or at T). Every decision takes at least one control step.
+The decision ends when the goal is reached, a newly seen wall blocks its path,
+``decide_every`` control steps have passed, or it made no progress for ``progress_timeout``
+steps (then it is blacklisted); or when the control episode ends (at C, or at T). Every decision takes at least one control step.
 
 Observation: for each candidate slot :data:`CANDIDATE_FEATURES` (zeros for an empty slot),
 flattened, and ``action_mask`` (the slots that hold a goal). Reward (:class:`GoalReward`):
@@ -280,7 +280,8 @@ class DecisionEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action")
-        chosen = [self._valid(robot, int(a)) for robot, a in zip(self.robots, action.reshape(-1))]
+        flat = action.reshape(-1)
+        chosen = [self._valid(r, int(a)) for r, a in zip(self.robots, flat, strict=True)]
         # an empty slot (a random policy that ignores the mask) wraps round to a goal; the
         # step records the goal driven to, so that replay learns the value of what was done
         tensordict.set_("action", torch.tensor(chosen, dtype=action.dtype).reshape(action.shape))

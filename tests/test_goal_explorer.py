@@ -1,0 +1,148 @@
+"""The goal-choosing explorer: its decision env, masked choices, training, resume and tests."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+from conftest import run_app
+from hydra import compose, initialize_config_dir
+from torchrl.envs.utils import check_env_specs
+
+from mapexplore.agents.goal_dqn import GoalDQNAgent, GoalDQNParams
+from mapexplore.envs.decision import CANDIDATE_FEATURES, DecisionEnv
+
+from conftest import ROOT  # isort: skip
+
+SMALL = ("env.floorplan=gen:rooms/train", "budget=smoke", "budget.max_steps=300",
+         "algo=goal_dqn", "env.lidar.max_range=3.5")  # fmt: skip
+EXPLORER = ("+experiment=explorer", "budget=explorer_smoke", "threads=1")
+
+
+def cfg(*overrides):
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return compose("config", overrides=[*SMALL, *overrides])
+
+
+def _env(n, params: GoalDQNParams | None = None) -> DecisionEnv:
+    return GoalDQNAgent.build_env(cfg(), params or GoalDQNParams(), 0, n, False)
+
+
+def _rows(path) -> list[dict]:
+    with open(path / "episodes.csv") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("n", [None, 2])
+def test_the_decision_env_meets_torchrl_specs(n):
+    env = _env(n)
+    check_env_specs(env)
+    td = env.reset()
+    k = GoalDQNParams().max_candidates
+    assert td["observation"].shape[-1] == k * len(CANDIDATE_FEATURES)
+    assert td["action_mask"].shape[-1] == k and td["action_mask"].any(-1).all()
+
+
+def test_a_decision_drives_to_its_goal_and_pays_minus_the_path():
+    """Each decision takes 1 .. decide_every control steps; the path terms sum to minus the
+    distance driven; the first slot is the nearest goal."""
+    params = GoalDQNParams(decide_every=10)
+    env = _env(None, params)
+    td = env.reset()
+    lengths = env.robots[0].cands.lengths
+    assert np.all(np.diff(lengths) >= 0)
+    steps, paid = [], 0.0
+    for _ in range(400):
+        before = int(td["episode", "actions"])
+        td["action"] = torch.tensor(0)
+        td = env.step(td)
+        nxt = td["next"]
+        steps.append(int(nxt["episode", "actions"]) - before)
+        paid += float(nxt["reward"])
+        if nxt["done"].item():
+            break
+        td = env.step_mdp(td)
+    assert nxt["done"].item()
+    assert 1 <= min(steps) and max(steps) <= params.decide_every
+    ep = nxt["episode"]
+    assert float(ep["reward_path"]) == pytest.approx(-float(ep["trajectory_length_m"]), abs=1e-3)
+    assert float(ep["reward"]) == pytest.approx(paid, abs=1e-3)
+    bonus = params.reward_success * float(nxt["success"].item())
+    assert float(ep["reward_success"]) == pytest.approx(bonus)
+
+
+def test_an_empty_slot_wraps_round_to_a_goal_and_is_recorded_as_driven():
+    env = _env(None)
+    td = env.reset()
+    goals = len(env.robots[0].cands.goals)
+    td["action"] = torch.tensor(GoalDQNParams().max_candidates - 1)
+    out = env.step(td)
+    assert int(out["action"]) == (GoalDQNParams().max_candidates - 1) % min(goals, 16)
+    assert bool(td["action_mask"][int(out["action"])])
+
+
+def test_exploration_never_chooses_an_empty_slot():
+    params = GoalDQNParams(eps_init=1.0, eps_end=1.0)
+    env = _env(3, params)
+    agent = GoalDQNAgent(env.observation_spec["observation"].shape[-1], env.action_spec,
+                         params, torch.device("cpu"))  # fmt: skip
+    td = env.reset()
+    assert (~td["action_mask"]).any()
+    for _ in range(20):
+        agent.explore(td)
+        assert td["action_mask"].gather(-1, td["action"].unsqueeze(-1)).all()
+
+
+def test_the_learned_choice_runs_at_the_control_level_like_the_frontier(tmp_path):
+    """Tested in the control env (each step 0.2 s), so its rows are those of the frontier
+    entrants; a scorer that prefers the nearest goal maps a generated plan to C."""
+    params = GoalDQNParams()
+    env = _env(None, params)
+    agent = GoalDQNAgent(env.observation_spec["observation"].shape[-1], env.action_spec,
+                         params, torch.device("cpu"))  # fmt: skip
+
+    class Nearest(torch.nn.Module):
+        def forward(self, obs):
+            x = obs.unflatten(-1, (params.max_candidates, len(CANDIDATE_FEATURES)))
+            return -x[..., CANDIDATE_FEATURES.index("path_m")]
+
+    agent.scorer = Nearest()
+    from mapexplore.evaluation import evaluate
+
+    c = cfg("env.floorplan=gen:rooms/test/0", "budget.max_steps=2000")
+    test_env, policy = GoalDQNAgent.test_env(c, params, agent, 5)
+    result = evaluate(policy, test_env, 1, keep="best")
+    ep = result.episodes[0]
+    assert len(ep.poses) == int(ep.last["next", "episode", "actions"]) + 1
+    assert bool(ep.last["next", "episode", "success"])
+
+
+def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path):
+    """A smoke run of ``+experiment=explorer``: train rows name train-split plans, test rows
+    val-split plans; killed after its first checkpoint it resumes to the end."""
+    out = tmp_path / "run"
+    env = {**os.environ, "MAPEXPLORE_KILL_AFTER_CHECKPOINT": "80"}
+    args = (*EXPLORER, "seed=0", f"hydra.run.dir={out}")
+    killed = run_app(*args, env=env)
+    assert killed.returncode == -9, killed.stderr[-3000:]
+    done = run_app(*args)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "at frame 80" in done.stderr + done.stdout
+    rows = _rows(out)
+    train = [r for r in rows if r["phase"] == "train"]
+    tests = [r for r in rows if r["phase"] == "eval"]
+    assert train and all(r["floorplan"].startswith("rooms-train-") for r in train)
+    assert tests and all(r["floorplan"].startswith("rooms-val-") for r in tests)
+    assert [int(r["episode"]) for r in train] == list(range(len(train)))
+    assert all(r["reward_path"] != "" for r in train)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["algo"] == "goal_dqn" and summary["frames"] == 160
+    ev = run_app("mode=eval", f"checkpoint={out / 'latest.pt'}", "env.floorplan=maze",
+                 "budget=smoke", "budget.max_steps=200",
+                 f"hydra.run.dir={tmp_path / 'ev'}")  # fmt: skip
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    assert _rows(tmp_path / "ev")[0]["floorplan"] == "maze"
