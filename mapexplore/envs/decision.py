@@ -7,7 +7,8 @@ pure pursuit drive the robot there in the control env underneath (the full env o
 :func:`~mapexplore.envs.factory.make_env`, its own robot and seed per robot of the batch).
 The decision ends when the goal is reached, a newly seen wall blocks its path,
 ``decide_every`` control steps have passed, or it made no progress for ``progress_timeout``
-steps (then it is blacklisted); or when the control episode ends (at C, or at T). Every decision takes at least one control step.
+steps (then it is blacklisted); or when the control episode ends (at C, or at T). Every
+decision takes at least one control step.
 
 Observation: for each candidate slot :data:`CANDIDATE_FEATURES` (zeros for an empty slot),
 flattened, and ``action_mask`` (the slots that hold a goal). Reward (:class:`GoalReward`):
