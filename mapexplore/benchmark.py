@@ -23,7 +23,8 @@ same batch in one plan, over the same plans (:func:`mixed_plan_figures`).
 ``generate_ms_per_plan_*`` time the plan generator. ``machine`` is the host line of
 :func:`mapexplore.host.describe`. With ``--train``:
 ``ddpg_updates_per_s`` (thesis DDPG, batch 64) and ``train_wall_s_per_10k_frames`` of a real
-training run.
+training run. ``--collectors`` prints only the collectors' frames per second against the
+number of worker processes (:func:`collector_figures`).
 """
 
 from __future__ import annotations
@@ -211,6 +212,40 @@ def _best(measure, repeat: int) -> tuple[float, float]:
     return round(runs[-1], 1), round(runs[len(runs) // 2], 1)
 
 
+def collector_figures(frames: int = 4000, workers: tuple[int, ...] = (1, 2)) -> dict:
+    """Frames per second that TorchRL's collectors gather from the default training env
+    (DDPG's exploring policy, ``train.num_envs`` robots per env), no updates:
+    ``collector_frames_per_s_single`` (this process) and ``collector_frames_per_s_multi_<w>``
+    (``MultiSyncCollector`` over ``w`` processes, one torch thread each). The first batch
+    (start-up) is not timed."""
+    from omegaconf import OmegaConf
+
+    from mapexplore.run.training import ResumableCollector, make_parts, worker_collector
+
+    out = {}
+    for kind, count in [("single", 1), *[("multi", w) for w in workers]]:
+        cfg = OmegaConf.merge(
+            _default_config(), {"train": {"collector": kind, "workers": count}, "device": "cpu"}
+        )
+        parts = make_parts(cfg, 0, torch.device("cpu"))
+        batch = 100 * count
+        kw = {"frames_per_batch": batch, "total_frames": frames + batch,
+              "init_random_frames": 0, "device": parts.device}  # fmt: skip
+        if kind == "single":
+            collector = ResumableCollector(parts.env, parts.agent.explore, **kw)
+        else:
+            collector = worker_collector(cfg, parts, 0, kw)
+        it, n = iter(collector), 0
+        next(it)
+        t0 = time.perf_counter()
+        for data in it:
+            n += data.numel()
+        name = "single" if kind == "single" else f"multi_{count}"
+        out[f"collector_frames_per_s_{name}"] = round(n / (time.perf_counter() - t0), 1)
+        collector.shutdown()
+    return out
+
+
 def training_figures(frames: int = 10_000, updates: int = 200) -> dict:
     """DDPG (thesis preset) gradient updates per second on a random batch, and the wall time
     of a real training run of ``frames`` env steps (``budget=short`` ratios, maze,
@@ -389,8 +424,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--rbpf", action="store_true", help="also time slam=rbpf at 10, 30 and 80 particles"
     )
+    parser.add_argument(
+        "--collectors",
+        action="store_true",
+        help="only time TorchRL's collectors: one process, and 1 and 2 worker processes",
+    )
     parser.add_argument("--train-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.collectors:  # all cores: the workers are processes
+        torch.set_num_threads(1)
+        print(json.dumps({"machine": describe(), **collector_figures()}))
+        return
     if args.train_only:
         _pin_one_core()
         print(json.dumps(training_figures(args.train_frames)))

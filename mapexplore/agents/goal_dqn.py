@@ -41,7 +41,8 @@ class GoalDQNParams:
     eps_end: float = 0.05
     eps_annealing_steps: int = 5_000
     max_candidates: int = 16
-    decide_every: int = 25
+    decide_every: int = 15
+    decide_when_seen: bool = True
     reward_path: float = 1.0
     reward_success: float = 5.0
     reward_stall: float = 1.0
@@ -138,6 +139,7 @@ class GoalDQNAgent(QLearner):
             reward,
             max_candidates=params.max_candidates,
             decide_every=params.decide_every,
+            decide_when_seen=params.decide_when_seen,
             batched=num_envs is not None,
             emit_map=emit_map,
             sensor_range=sensor_range,
@@ -162,6 +164,7 @@ class GoalDQNAgent(QLearner):
             qnet=agent.scorer,
             max_candidates=params.max_candidates,
             sensor_range=sensor_range,
+            decide_when_seen=params.decide_when_seen,
         )
         return env, explorer
 

@@ -129,6 +129,12 @@ class TrainConfig:
     num_envs: int = ranged(4, at_least(1), "robots per collector step")
     #: the plans of the periodic tests (null: env.floorplan), e.g. gen:rooms/val
     val_floorplan: Optional[str] = None
+    #: single (this process), multi (TorchRL's MultiSyncCollector: train.workers processes)
+    #: or ray (TorchRL's RayCollector: train.workers Ray actors; pip install mapexplore[ray])
+    collector: str = ranged("single", one_of("single", "multi", "ray"))
+    workers: int = ranged(2, at_least(1), "collector processes (train.collector=multi, ray)")
+    #: ray.init keywords for train.collector=ray (e.g. address: auto for a running cluster)
+    ray_init: Any = None
 
 
 @dataclass

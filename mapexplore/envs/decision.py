@@ -129,8 +129,10 @@ class GoalExplorer(FrontierExplorer):
         *args, **kwargs: :class:`FrontierExplorer`'s.
     """
 
-    def __init__(self, *args, qnet, max_candidates: int, sensor_range: float, **kwargs) -> None:
+    def __init__(self, *args, qnet, max_candidates: int, sensor_range: float,
+                 decide_when_seen: bool = False, **kwargs) -> None:  # fmt: skip
         self.qnet, self.k, self.sensor_range = qnet, int(max_candidates), float(sensor_range)
+        self.decide_when_seen = bool(decide_when_seen)
         super().__init__(*args, **kwargs)
 
     def plan(self, ternary: np.ndarray, pose: np.ndarray):
@@ -145,7 +147,7 @@ class GoalExplorer(FrontierExplorer):
         return int(q.argmax()) % len(cands.goals)
 
     def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
-        return super().due(ternary, pose, seen=False)
+        return super().due(ternary, pose, seen=self.decide_when_seen)
 
 
 class _Robot:
@@ -169,6 +171,8 @@ class DecisionEnv(EnvBase):
         reward: The decision reward.
         max_candidates: Goal slots K.
         decide_every: Most control steps per decision.
+        decide_when_seen: Also decide again when the goal cell stops being a frontier (as
+            the nearest-frontier explorer re-plans).
         batched: A batch of ``len(envs)`` robots; else one robot, batch ``[]``.
         emit_map: Pass ``slam_map`` through (the tests' GIFs).
         sensor_range: The lidar's range (m), for ``unknown_near``.
@@ -181,6 +185,7 @@ class DecisionEnv(EnvBase):
         reward: GoalReward,
         max_candidates: int = 16,
         decide_every: int = 25,
+        decide_when_seen: bool = False,
         batched: bool = True,
         emit_map: bool = False,
         sensor_range: float = 3.5,
@@ -191,6 +196,7 @@ class DecisionEnv(EnvBase):
         self.robots = [_Robot(e, x) for e, x in zip(envs, explorers, strict=True)]
         self.reward, self.k, self.decide_every = reward, int(max_candidates), int(decide_every)
         self.batched, self.emit_map, self.sensor_range = batched, emit_map, float(sensor_range)
+        self.decide_when_seen = bool(decide_when_seen)
         for x in explorers:  # the planner's cadence is the decision's
             x.params = dataclasses.replace(x.params, planner_every=self.decide_every)
         self._make_specs(envs[0])
@@ -308,7 +314,7 @@ class DecisionEnv(EnvBase):
             ternary = td.get("slam_map").numpy()
             pose = _pose(td)
             x._step += 1
-            if not first and (x._plan is None or x.due(ternary, pose, seen=False)):
+            if not first and (x._plan is None or x.due(ternary, pose, self.decide_when_seen)):
                 x._step -= 1
                 break
             action = None if stop or x._plan is None else x.follow(ternary, pose)

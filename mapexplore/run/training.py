@@ -32,7 +32,7 @@ from torchrl.envs import TransformedEnv
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-from mapexplore.errors import TrainingError
+from mapexplore.errors import ConfigError, TrainingError
 from mapexplore.evaluation import eval_plans, evaluate, evaluate_on, mean_of, per_plan
 from mapexplore.policies import AgentSource, agent_classes, check_checkpoint, pick_device
 from mapexplore.run.identity import training_identity
@@ -224,6 +224,39 @@ class ResumableCollector(Collector):
         return dump_snapshot((self.env, self._carrier, pool))
 
 
+def worker_collector(cfg: DictConfig, p: Parts, seed: int, kw: dict):
+    """TorchRL's collector over ``train.workers`` processes (``train.collector``):
+    ``multi`` (:class:`~torchrl.collectors.MultiSyncCollector`, on this machine) or ``ray``
+    (:class:`~torchrl.collectors.distributed.RayCollector`, on a Ray cluster or a local one).
+    Each worker builds its own env of ``train.num_envs`` robots with its own seed; a batch
+    is ``budget.frames_per_batch`` frames from all of them. A snapshot of envs in other
+    processes is not kept: a resumed run's robots start new episodes."""
+    from functools import partial
+
+    workers, n = int(cfg.train.workers), int(cfg.train.num_envs)
+    if kw["frames_per_batch"] % (workers * n):
+        raise ConfigError(
+            f"budget.frames_per_batch={kw['frames_per_batch']} must be a multiple of "
+            f"train.workers x train.num_envs = {workers * n}"
+        )
+    fns = [
+        partial(make_train_env, cfg, p.agent_cls, p.params, seed + 1_000_003 * (w + 1), n)
+        for w in range(workers)
+    ]
+    if str(cfg.train.collector) == "multi":
+        from torchrl.collectors import MultiSyncCollector
+
+        return MultiSyncCollector(fns, p.agent.explore, cat_results=0, **kw)
+    try:
+        import ray  # noqa: F401
+        from torchrl.collectors.distributed import RayCollector
+    except ImportError as exc:
+        raise ConfigError("train.collector=ray needs Ray: pip install 'mapexplore[ray]'") from exc
+    init = OmegaConf.to_container(cfg.train.ray_init) if cfg.train.ray_init else {}
+    return RayCollector(fns, p.agent.explore, num_collectors=workers, sync=True,
+                        ray_init_config=init, **kw)  # fmt: skip
+
+
 def rng_state() -> dict:
     return {
         "torch": torch.get_rng_state(),
@@ -305,7 +338,7 @@ class TrainingRun:
         payload = {
             **self._payload(),
             "run_state": s.state_dict(),
-            "env_state": collector.snapshot() if collector is not None else None,
+            "env_state": collector.snapshot() if hasattr(collector, "snapshot") else None,
             "code": code_fingerprint(),
             "eval_env_state": dump_snapshot(self.parts.eval_env),
             "scalar_lines": self.run.scalar_lines(),
@@ -340,21 +373,23 @@ class TrainingRun:
         close_logger(self.logger)
         return summary
 
-    def _collector(self) -> ResumableCollector:
+    def _collector(self):
         b, s, p = self.budget, self.state, self.parts
         batch = int(b.frames_per_batch)
         whole = -(-int(b.frames) // batch) * batch  # whole batches: the last one fills up
         if whole != int(b.frames) and s.frames == 0:
             log.info("budget.frames=%d is collected in whole batches of %d: %d frames",
                      int(b.frames), batch, whole)  # fmt: skip
+        kw = {
+            "frames_per_batch": batch,
+            "total_frames": whole - s.frames,
+            "init_random_frames": -(-max(int(b.init_random_frames) - s.frames, 0) // batch) * batch,
+            "device": p.device,
+        }
+        if str(self.cfg.train.collector) != "single":
+            return worker_collector(self.cfg, p, self.seed, kw)
         collector = ResumableCollector.from_snapshot(
-            (self.checkpoint or {}).get("env_state"),
-            p.env,
-            p.agent.explore,
-            frames_per_batch=batch,
-            total_frames=whole - s.frames,
-            init_random_frames=-(-max(int(b.init_random_frames) - s.frames, 0) // batch) * batch,
-            device=p.device,
+            (self.checkpoint or {}).get("env_state"), p.env, p.agent.explore, **kw
         )
         if self.checkpoint is not None:  # after the collector's own set-up, which draws
             set_rng_state(self.state.torch_rng)
@@ -400,6 +435,8 @@ class TrainingRun:
             )
             return True
         self._update()
+        if not isinstance(collector, ResumableCollector):  # workers in other processes
+            collector.update_policy_weights_()
         self._log_training()
         if s.frames >= s.next_eval:
             self._periodic_test()
