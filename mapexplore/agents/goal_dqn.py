@@ -34,7 +34,7 @@ class GoalDQNParams:
     hidden: int = 128
     lr: float = 3e-4
     tau: float = 0.01
-    gamma: float = 0.98
+    gamma: float = 0.99
     batch_size: int = 128
     buffer_size: int = 100_000
     eps_init: float = 1.0
@@ -45,8 +45,8 @@ class GoalDQNParams:
     decide_when_seen: bool = True
     reward_path: float = 1.0
     reward_success: float = 5.0
-    reward_stall: float = 1.0
-    stall_area_m2: float = 0.5
+    reward_stall: float = 0.5
+    stall_area_m2: float = 0.02
     min_frontier_size: float = 0.3
     progress_timeout: int = 50
 

@@ -37,8 +37,10 @@ def _entrant(job: Path) -> tuple[str, str | None]:
     hydra = yaml.safe_load((job / ".hydra" / "hydra.yaml").read_text())["hydra"]
     config = yaml.safe_load((job / ".hydra" / "config.yaml").read_text())
     entrant = hydra["runtime"]["choices"].get("algo", "?")
-    if config.get("checkpoint"):
-        entrant = f"checkpoint:{Path(str(config['checkpoint'])).parent.name}"
+    if config.get("checkpoint"):  # a run's latest.pt / best.pt by its run, else by its name
+        path = Path(str(config["checkpoint"]))
+        name = path.parent.name if path.name in ("latest.pt", "best.pt") else path.stem
+        entrant = f"checkpoint:{name}"
     return entrant, (config.get("eval") or {}).get("generated_family")
 
 

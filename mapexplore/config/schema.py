@@ -127,7 +127,8 @@ class EnvConfig:
 @dataclass
 class TrainConfig:
     num_envs: int = ranged(4, at_least(1), "robots per collector step")
-    #: the plans of the periodic tests (null: env.floorplan), e.g. gen:rooms/val
+    #: the plans of the periodic tests (null: env.floorplan), e.g. gen:rooms/val, each from
+    #: its first start; drawn with the same seed at every test, so each covers the same plans
     val_floorplan: Optional[str] = None
     #: single (this process), multi (TorchRL's MultiSyncCollector: train.workers processes)
     #: or ray (TorchRL's RayCollector: train.workers Ray actors; pip install mapexplore[ray])

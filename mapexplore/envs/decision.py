@@ -58,8 +58,8 @@ class GoalReward:
 
     path: float = 1.0
     success: float = 5.0
-    stall: float = 1.0
-    stall_area_m2: float = 0.5
+    stall: float = 0.5
+    stall_area_m2: float = 0.02
 
     TERMS = ("path", "success", "stall")
 

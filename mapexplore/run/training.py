@@ -115,8 +115,9 @@ def make_parts(cfg: DictConfig, seed: int, device: torch.device) -> Parts:
     )
     env = make_train_env(cfg, agent_cls, params, seed, int(cfg.train.num_envs))
     single = OmegaConf.merge(cfg, {"env": {"num_envs": None}})
-    if cfg.train.val_floorplan is not None:  # periodic tests on held-out plans
-        single = OmegaConf.merge(single, {"env": {"floorplan": cfg.train.val_floorplan}})
+    if cfg.train.val_floorplan is not None:  # periodic tests on held-out plans, first starts
+        val = {"floorplan": cfg.train.val_floorplan, "start": "first"}
+        single = OmegaConf.merge(single, {"env": val})
     obs_dim = env.observation_spec["observation"].shape[-1]
     agent = agent_cls(obs_dim, env.action_spec, params, device)
     agent.eval_policy.eval()
@@ -470,6 +471,8 @@ class TrainingRun:
         p, s = self.parts, self.state
         s.next_eval += int(self.budget.eval_every)
         episodes = int(self.budget.eval_episodes_periodic)
+        if self.cfg.train.val_floorplan is not None:  # the same held-out plans every time
+            p.eval_env.set_seed(self.seed + 20_000)
         result = evaluate(p.eval_policy, p.eval_env, episodes, "periodic", keep="none")
         rows = self.run.record_evaluation(result, self.writer, s.frames, gif="none")
         score = mean_of(rows, "map_completeness")

@@ -1,0 +1,156 @@
+"""The goal-choosing explorer's training runs as a results page.
+
+    python analysis/build_explorer.py runs/sweeps/explorer/explorer_short \
+        --out analysis/results/explorer/explorer_short
+
+Reads each run (``seed=*``) of an ``+experiment=explorer`` sweep: its ``summary.json`` and
+``episodes.csv``. The periodic and final tests ran on held-out ``val`` plans from their first
+starts; the nearest-frontier explorer is run here on the same plans, with the same sensor and
+T, as the reference. Writes ``runs.csv``, ``val_tests.csv`` (every test episode beside the
+reference's), ``curves.png`` (training success and the val path ratio against decisions)
+and ``README.md``; every number on the page is read from those files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+
+def _config(run: Path) -> dict:
+    return yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
+
+
+@cache
+def reference(plan_name: str, run: Path) -> dict:
+    """The nearest-frontier explorer on ``plan_name`` from its first start, with ``run``'s
+    sensor, SLAM and T: its episode row's success and path."""
+    from omegaconf import OmegaConf
+
+    from mapexplore.config import register_resolvers
+    from mapexplore.evaluation import evaluate
+    from mapexplore.floorplan.generate import generated_key
+    from mapexplore.policies import FrontierSource
+
+    register_resolvers()
+    cfg = OmegaConf.create(_config(run))
+    cfg = OmegaConf.merge(cfg, {"env": {"floorplan": generated_key(plan_name), "start": "first"}})
+    cfg.algo = OmegaConf.create({"name": "frontier", "gain_scale": 0.0})  # nearest frontier
+    env, policy = FrontierSource().make(cfg, int(cfg.seed) + 10_000)
+    env.set_seed(int(cfg.seed) + 10_000)
+    ep = evaluate(policy, env, 1, keep="none").episodes[0].last["next", "episode"]
+    return {"ref_success": int(ep["success"].item()),
+            "ref_path_m": round(float(ep["trajectory_length_m"].item()), 4)}  # fmt: skip
+
+
+def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    runs, tests, train = [], [], []
+    for run in sorted(sweep.glob("seed=*")):
+        if not (run / "summary.json").is_file():
+            continue
+        s = json.loads((run / "summary.json").read_text())
+        rows = pd.read_csv(run / "episodes.csv")
+        seed = int(_config(run)["seed"])
+        ev = rows[rows.phase == "eval"].copy()
+        ref = pd.DataFrame([reference(p, run) for p in ev.floorplan], index=ev.index)
+        ev = pd.concat([ev, ref], axis=1).assign(seed=seed)
+        tests.append(ev)
+        train.append(rows[rows.phase == "train"].assign(seed=seed))
+        final = ev[ev.eval_set == "final"]
+        both = final[(final.success == 1) & (final.ref_success == 1)]
+        runs.append({
+            "seed": seed,
+            "decisions": s["frames"],
+            "train_time_s": s["train_time_s"],
+            "train_episodes": s["train_episodes"],
+            "val_plans": len(final),
+            "at_c": int(final.success.sum()),
+            "ref_at_c": int(final.ref_success.sum()),
+            "path_m": round(both.trajectory_length_m.mean(), 3),
+            "ref_path_m": round(both.ref_path_m.mean(), 3),
+            "path_ratio": round(both.trajectory_length_m.sum() / both.ref_path_m.sum(), 4),
+        })  # fmt: skip
+    if not runs:
+        raise SystemExit(f"{sweep}: no finished runs")
+    return pd.DataFrame(runs), pd.concat(tests), pd.concat(train)
+
+
+def curves(tests: pd.DataFrame, train: pd.DataFrame, out: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    for seed, g in train.groupby("seed"):
+        a.plot(g.env_steps, g.success.rolling(20, min_periods=1).mean(), label=f"seed {seed}")
+    a.set(xlabel="decisions", ylabel="training episodes at C (last 20)", ylim=(0, 1.05))
+    for seed, g in tests[tests.eval_set == "periodic"].groupby("seed"):
+        ok = g[(g.success == 1) & (g.ref_success == 1)].groupby("env_steps")
+        ratio = ok.trajectory_length_m.sum() / ok.ref_path_m.sum()
+        b.plot(ratio.index, ratio.values, marker="o", label=f"seed {seed}")
+    b.axhline(1.0, color="grey", ls=":", lw=1)
+    b.set(xlabel="decisions", ylabel="val path / nearest frontier's (both at C)")
+    for ax in (a, b):
+        ax.legend()
+    fig.tight_layout()
+    path = out / "curves.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _md(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + " --- |" * len(cols)]
+    lines += ["| " + " | ".join(str(v) for v in r) + " |" for r in df.itertuples(False)]
+    return "\n".join(lines)
+
+
+def page(runs: pd.DataFrame, sweep: Path, budget: str) -> str:
+    ratio = runs.path_ratio
+    spread = f"{ratio.mean():.3f} (range {ratio.min():.3f}–{ratio.max():.3f})"
+    return "\n".join([
+        f"# The goal-choosing explorer, budget `{budget}`",
+        "",
+        f"Runs of `+experiment=explorer budget={budget}` ({len(runs)} seeds; how they were "
+        "made: [COMMANDS.md](COMMANDS.md)). Each trained on `gen:rooms/train` and was tested "
+        "during and after training on `gen:rooms/val` plans from their first starts. The "
+        "nearest-frontier explorer ran on the same plans with the same sensor and T. "
+        f"Mean path ratio to it on the final test's plans that both mapped: {spread}.",
+        "",
+        _md(runs),
+        "",
+        "![training success and val path ratio](curves.png)",
+        "",
+        "Source files: [runs.csv](runs.csv), [val_tests.csv](val_tests.csv).",
+        "",
+    ])  # fmt: skip
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("sweep", type=Path)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    runs, tests, train = load(args.sweep)
+    runs.to_csv(args.out / "runs.csv", index=False)
+    keep = ["seed", "env_steps", "eval_set", "floorplan", "success", "map_completeness",
+            "trajectory_length_m", "actions", "ref_success", "ref_path_m"]  # fmt: skip
+    tests[keep].to_csv(args.out / "val_tests.csv", index=False)
+    curves(tests, train, args.out)
+    budget = _config(next(args.sweep.glob("seed=*")))["budget"]["name"]
+    (args.out / "README.md").write_text(page(runs, args.sweep, budget))
+    print((args.out / "README.md").read_text())
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    main()
