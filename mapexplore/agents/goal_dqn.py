@@ -32,6 +32,7 @@ class GoalDQNParams:
     """Hyper-parameters; field names match ``conf/algo/goal_dqn.yaml``."""
 
     hidden: int = 128
+    path_prior: float = 1.0
     lr: float = 3e-4
     tau: float = 0.01
     gamma: float = 0.99
@@ -57,11 +58,19 @@ class GoalDQNParams:
 
 class CandidateScorer(torch.nn.Module):
     """Q-values ``(*b, K)`` of a flattened ``(*b, K * F)`` candidate observation; feature 0
-    of each slot is 1 for a goal and 0 for an empty slot."""
+    of each slot is 1 for a goal and 0 for an empty slot.
 
-    def __init__(self, k: int, f: int, hidden: int, device=None) -> None:
+    A slot's value is ``-path_prior`` x its path length (m) plus what the network adds: the
+    return of a goal is minus the path to it and minus the path after it, so the network
+    learns the second part, and an untrained one chooses the nearest goal."""
+
+    def __init__(self, k: int, f: int, hidden: int, path_prior: float = 1.0, device=None):
+        from mapexplore.envs.decision import CANDIDATE_FEATURES, FEATURE_SCALE_M
+
         super().__init__()
-        self.k, self.f = k, f
+        self.k, self.f, self.path_prior = k, f, float(path_prior)
+        self._path = CANDIDATE_FEATURES.index("path_m")
+        self._scale = FEATURE_SCALE_M
         self.embed = MLP(in_features=f, out_features=hidden, num_cells=[hidden],
                          activation_class=torch.nn.ReLU, device=device)  # fmt: skip
         self.head = MLP(in_features=3 * hidden, out_features=1, num_cells=[hidden, hidden],
@@ -75,7 +84,8 @@ class CandidateScorer(torch.nn.Module):
         mean = (e * valid).sum(-2, keepdim=True) / count
         top = (e * valid - (1 - valid) * 1e4).amax(-2, keepdim=True).clamp(min=0.0)
         ctx = torch.cat([mean, top], -1).expand(*e.shape[:-1], -1)
-        return self.head(torch.cat([e, ctx], -1)).squeeze(-1)
+        prior = self.path_prior * self._scale * x[..., self._path]
+        return self.head(torch.cat([e, ctx], -1)).squeeze(-1) - prior
 
 
 class GoalDQNAgent(QLearner):
@@ -90,7 +100,7 @@ class GoalDQNAgent(QLearner):
         k, f = params.max_candidates, len(CANDIDATE_FEATURES)
         if obs_dim != k * f:
             raise ValueError(f"a goal observation has {k} x {f} values, got {obs_dim}")
-        self.scorer = net = CandidateScorer(k, f, params.hidden, device)
+        self.scorer = net = CandidateScorer(k, f, params.hidden, params.path_prior, device)
         one = Categorical(k, shape=(), dtype=torch.int64, device=device)  # one robot's
         self.qnet = QValueActor(net, in_keys=["observation"], spec=one,
                                 action_mask_key="action_mask")  # fmt: skip

@@ -47,6 +47,8 @@ CANDIDATE_FEATURES = (
     "candidates",  # how many goals there are / max_candidates
     "known",  # share of the map's cells known
 )
+#: Metres per unit of the distance features (``path_m``, ``extra_path_m``, ``straight_m``).
+FEATURE_SCALE_M = 10.0
 #: What each decision step passes through from the control env.
 PASSED = ("true_pose", "slam_pose", "map_completeness", "plan_id", "start_id", "success", "crash")
 
@@ -99,13 +101,13 @@ def candidate_features(
     feats[:n] = np.stack(
         [
             np.ones(n),
-            lengths / 10.0,
-            (lengths - lengths[0]) / 10.0,
+            lengths / FEATURE_SCALE_M,
+            (lengths - lengths[0]) / FEATURE_SCALE_M,
             np.arange(n) / k,
             cands.sizes[:n] / 5.0,
             near[rows, cols],
             turn,
-            np.hypot(xy[:, 0] - pose[0], xy[:, 1] - pose[1]) / 10.0,
+            np.hypot(xy[:, 0] - pose[0], xy[:, 1] - pose[1]) / FEATURE_SCALE_M,
             np.full(n, len(cands.goals) / k),
             np.full(n, 1.0 - unknown.mean()),
         ],
