@@ -53,6 +53,9 @@ class DDPGParams:
     min_linear: float = 0.1
     n_steps: int = 5  # thesis: 1 (see conf/algo/ddpg.yaml)
     preact_penalty: float = 1e-3  # thesis: 0
+    #: side of the local map crop at the end of the observation (features.parts local_map),
+    #: read by a CNN encoder; 0: no map input
+    map_side: int = 0
 
 
 def _init_uniform(module: nn.Module, bound: float) -> None:
@@ -68,11 +71,52 @@ def _block(n_in: int, n_out: int) -> list[nn.Module]:
     return [nn.Linear(n_in, n_out, bias=False), nn.BatchNorm1d(n_out), nn.ReLU()]
 
 
+class MapEncoder(nn.Module):
+    """A CNN over a ``side`` x ``side`` map crop (three strided convolutions, then a dense
+    layer): ``(n, side * side)`` → ``(n, out)``."""
+
+    def __init__(self, side: int, out: int = 64) -> None:
+        super().__init__()
+        self.side = side
+        self.conv = nn.Sequential(
+            nn.Conv2d(1, 16, 5, stride=2, padding=2), nn.ReLU(),
+            nn.Conv2d(16, 32, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Flatten(),
+        )  # fmt: skip
+        with torch.no_grad():
+            n = self.conv(torch.zeros(1, 1, side, side)).shape[-1]
+        self.dense = nn.Sequential(nn.Linear(n, out), nn.ReLU())
+        self.out = out
+
+    def forward(self, flat: torch.Tensor) -> torch.Tensor:
+        return self.dense(self.conv(flat.reshape(-1, 1, self.side, self.side)))
+
+
 class _Flat(nn.Module):
-    """Run a batch-norm network on any leading shape by flattening it."""
+    """Run a batch-norm network on any leading shape by flattening it; with a map encoder,
+    the observation's last ``side²`` values are its map crop, encoded by the CNN."""
+
+    def _with_map(self, obs_dim: int, map_side: int) -> int:
+        """Set up the encoder; the width of what the dense layers see."""
+        self.encoder = None
+        if not map_side:
+            return obs_dim
+        if obs_dim <= map_side * map_side:
+            raise ValueError(
+                f"algo.map_side={map_side} needs a {map_side}x{map_side} map crop at the end "
+                f"of the observation (features.parts local_map), got {obs_dim} values"
+            )
+        self.encoder = MapEncoder(map_side)
+        self.map_cells = map_side * map_side
+        return obs_dim - self.map_cells + self.encoder.out
 
     def _flat(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
-        return x.reshape(-1, x.shape[-1]), x.shape[:-1]
+        flat, lead = x.reshape(-1, x.shape[-1]), x.shape[:-1]
+        if self.encoder is not None:
+            m = self.map_cells
+            flat = torch.cat([flat[:, :-m], self.encoder(flat[:, -m:])], dim=-1)
+        return flat, lead
 
 
 class ActorNet(_Flat):
@@ -85,17 +129,20 @@ class ActorNet(_Flat):
         high: torch.Tensor,
         hidden: int = 512,
         reverse: bool = False,
+        map_side: int = 0,
     ) -> None:
         super().__init__()
+        width = self._with_map(obs_dim, map_side)
         self.body = nn.Sequential(
-            *_block(obs_dim, hidden), *_block(hidden, hidden), *_block(hidden, hidden)
+            *_block(width, hidden), *_block(hidden, hidden), *_block(hidden, hidden)
         )
         self.head = nn.Linear(hidden, 2)
         self.reverse = reverse
         self.last_preactivation: torch.Tensor | None = None
         self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
         self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
-        _init_uniform(self, 1.0 / hidden)
+        _init_uniform(self.body, 1.0 / hidden)
+        _init_uniform(self.head, 1.0 / hidden)
 
     def preactivation(self, obs: torch.Tensor) -> torch.Tensor:
         """The heads' inputs, before the sigmoid / tanh."""
@@ -115,12 +162,13 @@ class ActorNet(_Flat):
 class CriticNet(_Flat):
     """(observation, action) → Q; the action joins at the second layer."""
 
-    def __init__(self, obs_dim: int, hidden: int = 512) -> None:
+    def __init__(self, obs_dim: int, hidden: int = 512, map_side: int = 0) -> None:
         super().__init__()
-        self.first = nn.Sequential(*_block(obs_dim, hidden))
+        self.first = nn.Sequential(*_block(self._with_map(obs_dim, map_side), hidden))
         self.rest = nn.Sequential(*_block(hidden + 2, hidden), *_block(hidden, hidden))
         self.out = nn.Linear(hidden, 1)
-        _init_uniform(self, 1.0 / hidden)
+        for part in (self.first, self.rest, self.out):
+            _init_uniform(part, 1.0 / hidden)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         x, lead = self._flat(obs)
@@ -148,8 +196,9 @@ class DDPGAgent:
         # the policy's own action space (prepare_env): [-1, 1] on both axes
         unit = Bounded(-1.0, 1.0, (2,), device=device)
         low, high = unit.space.low, unit.space.high
-        actor = ActorNet(obs_dim, low, high, params.hidden, params.reverse).to(device)
-        critic = CriticNet(obs_dim, params.hidden).to(device)
+        actor = ActorNet(obs_dim, low, high, params.hidden, params.reverse, params.map_side)
+        critic = CriticNet(obs_dim, params.hidden, params.map_side)
+        actor, critic = actor.to(device), critic.to(device)
         self.actor = TensorDictModule(actor, in_keys=["observation"], out_keys=["action"])
         self.critic = ValueOperator(critic, in_keys=["observation", "action"])
         self.loss = DDPGLoss(self.actor, self.critic, delay_actor=True, delay_value=True)

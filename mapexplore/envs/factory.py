@@ -68,7 +68,14 @@ def make_base_env(
 
 
 #: Observation parts (thesis eq. 4.10) and the key each writes.
-OBSERVATION_PARTS = ("lidar", "pose", "prev_action", "completeness_remaining", "steps_remaining")
+OBSERVATION_PARTS = (
+    "lidar",
+    "pose",
+    "prev_action",
+    "completeness_remaining",
+    "steps_remaining",
+    "local_map",
+)
 
 
 def make_env(
@@ -140,7 +147,10 @@ def _features(cfg, sim: SimParams, bounds: tuple[float, float, float, float]):
         "prev_action": lambda: F.PreviousAction(sim.robot.action_low, sim.robot.action_high),
         "completeness_remaining": lambda: F.CompletenessRemaining(threshold),
         "steps_remaining": lambda: F.StepsRemaining(max_steps),
+        "local_map": lambda: F.LocalMap(int(feat.local_map_size) // int(feat.local_map_stride)),
     }
+    if "local_map" in parts and not int(feat.local_map_size):
+        raise ConfigError("features.parts has local_map but features.local_map_size is 0")
     return F.Features([makers[p]() for p in parts])
 
 

@@ -146,13 +146,30 @@ class StepsRemaining(_Feature):
         return (self.max_steps - t) / self.max_steps
 
 
+class LocalMap(_Feature):
+    """The local map crop (``local_map``: probabilities, unknown 0.5, ``side`` x ``side``
+    around the pose estimate) flattened row by row. It goes last in the observation
+    (``trailing``), where an agent's CNN finds it (``algo.map_side``)."""
+
+    trailing = True
+
+    def __init__(self, side: int) -> None:
+        super().__init__("local_map_flat")
+        self.side = int(side)
+        self.size = self.side * self.side
+
+    def compute(self, td, prev):
+        return td.numpy("local_map").reshape(td.n, self.size)
+
+
 class Features(Transform):
     """The observation in one pass: each part of ``features.parts`` (thesis eq. 4.10) under
     its own key and all of them concatenated into ``observation``.
 
     The parts are the small feature classes above, asked for their values in turn. The
     concatenation is in the order of the parts' keys, sorted, as ``CatTensors`` orders it,
-    so checkpoints trained before keep their observation layout.
+    so checkpoints trained before keep their observation layout; ``trailing`` parts (the
+    map crop) come after the others.
 
     Args:
         parts: The feature objects, in observation order.
@@ -162,7 +179,10 @@ class Features(Transform):
     def __init__(self, parts: list[_Feature], out_key: str = "observation") -> None:
         super().__init__(in_keys=[], out_keys=[*(p.out_key for p in parts), out_key])
         self.parts, self.out_key = list(parts), out_key
-        self._order = sorted(range(len(self.parts)), key=lambda i: self.parts[i].out_key)
+        self._order = sorted(
+            range(len(self.parts)),
+            key=lambda i: (getattr(self.parts[i], "trailing", False), self.parts[i].out_key),
+        )
 
     def values(self, td: StepArrays, prev: StepArrays | None) -> dict[str, np.ndarray]:
         """Every part's float32 ``(n, size)`` value by its key, and their concatenation
