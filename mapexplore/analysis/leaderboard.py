@@ -41,11 +41,13 @@ def _entrant(job: Path) -> tuple[str, str | None]:
         path = Path(str(config["checkpoint"]))
         name = path.parent.name if path.name in ("latest.pt", "best.pt") else path.stem
         entrant = f"checkpoint:{name}"
-    return entrant, (config.get("eval") or {}).get("generated_family")
+    family = (config.get("eval") or {}).get("generated_family")
+    return entrant, family or str((config.get("env") or {}).get("floorplan"))
 
 
-#: The studies whose sweeps are unseen-plans benchmarks.
-STUDIES = ("unseen_plans", "unseen_plans_smoke")
+#: The studies whose sweeps are unseen-plans benchmarks (``builtin_plans``: the built-in
+#: plans from all their starts, each plan its own "family").
+STUDIES = ("unseen_plans", "unseen_plans_smoke", "builtin_plans")
 
 
 def find_sweeps(*roots: Path) -> list[Path]:
@@ -80,8 +82,8 @@ def load(root: Path) -> pd.DataFrame:
 
 def _paired(df: pd.DataFrame, entrant: str, rng: np.random.Generator) -> dict:
     """Path lengths to C of ``entrant`` against the reference on the plans both mapped."""
-    mine = df[(df.entrant == entrant) & (df.success == 1)].set_index("floorplan")
-    ref = df[(df.entrant == REFERENCE) & (df.success == 1)].set_index("floorplan")
+    mine = df[(df.entrant == entrant) & (df.success == 1)].set_index(["floorplan", "start"])
+    ref = df[(df.entrant == REFERENCE) & (df.success == 1)].set_index(["floorplan", "start"])
     plans = mine.index.intersection(ref.index)
     out = {"paired_plans": len(plans), "path_ratio": np.nan, "ratio_ci_low": np.nan,
            "ratio_ci_high": np.nan, "wilcoxon_p": np.nan}  # fmt: skip
@@ -109,7 +111,7 @@ def leaderboard(df: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
         rows.append({
             "family": family,
             "entrant": entrant,
-            "plans": g.floorplan.nunique(),
+            "plans": len(g[["floorplan", "start"]].drop_duplicates()),
             "success_rate": g.success.mean(),
             "failures": int((g.success == 0).sum()),
             "mean_path_to_c_m": done.trajectory_length_m.mean(),

@@ -26,12 +26,14 @@ template: |
     rollout  drive a scripted wall-avoider through the plan: map, trajectory, GIF
 
   Main groups (GROUP=OPTION; conf/GROUP/*.yaml):
-    algo     ddpg (default), ddpg_thesis, dqn, drqn; not trained: frontier, nearest_frontier,
-             wall_follower
+    algo     ddpg (default), ddpg_thesis, dqn, drqn, goal_dqn (chooses frontier goals);
+             not trained: frontier, nearest_frontier, wall_follower
     reward   curiosity (default), oracle, infogain, baseline
-    budget   short (default), smoke, thesis, thesis_176k
+    budget   short (default), smoke, thesis, thesis_176k; explorer_smoke, explorer_short,
+             explorer_full (goal_dqn); reactive_short
     slam     ground_truth (default), odometry, rbpf
     logger   csv (default), wandb (offline), none
     +experiment=  reward_comparison, generalization, random_start, ddpg_vs_drqn, k_tuning, smoke,
-                  unseen_plans, unseen_plans_smoke, fidelity (the maze comparison with the RBPF and noise)
+                  unseen_plans, unseen_plans_smoke, fidelity (the maze comparison with the RBPF and noise),
+                  explorer (goal_dqn on generated plans), reactive (DDPG with a map crop, same plans)
   ${hydra.help.footer}
