@@ -237,3 +237,24 @@ def test_a_run_on_generated_plans_killed_between_episodes_resumes_exactly(tmp_pa
     assert done.returncode == 0, done.stderr[-3000:]
     assert rows(out) == rows(whole)
     assert len({r["floorplan"] for r in rows(whole)}) > 2
+
+
+def test_a_seed_draws_the_same_plans_however_long_the_episodes_ran():
+    """Plan draws have their own random stream: noise drawn by longer or shorter episodes
+    does not change which plans come next."""
+    from mapexplore.envs.explore import RobotBatch, SimParams
+    from mapexplore.sensors.lidar import LidarParams
+
+    def plans(steps_per_episode: int) -> list[int]:
+        sim = SimParams(lidar=LidarParams(noise_std=0.01))
+        robots = RobotBatch(GeneratedPlans("rooms", "val"), 1, sim, "first", seed=3)
+        seen = []
+        for _ in range(4):
+            robots.reset(np.array([0]))
+            seen.append(int(robots.plan_ids[0]))
+            for _ in range(steps_per_episode):
+                robots.step(np.zeros((1, 2)))
+        return seen
+
+    assert plans(1) == plans(7)
+    assert len(set(plans(1))) == 4

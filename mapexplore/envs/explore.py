@@ -134,8 +134,9 @@ class RobotBatch:
         self.source = open_source(plan)
         self.n, self.sim, self.start = n, sim, start
         self.rng = np.random.default_rng(seed)
+        self.plan_rng = _plan_rng(seed)
         self._samplers: dict[str, StartSampler] = {}
-        first = [self.source.draw(self.rng) for _ in range(n if self.source.varies else 1)]
+        first = [self.source.draw(self.plan_rng) for _ in range(n if self.source.varies else 1)]
         self.plan_ids = np.array([pid for pid, _ in first] * (1 if self.source.varies else n))
         if self.source.varies:
             self.plans = [plan for _, plan in first]
@@ -168,11 +169,12 @@ class RobotBatch:
     def seed(self, seed: int | None) -> None:
         """Reseed noise, plan draws and start selection: the same seed, the same episodes."""
         self.rng = np.random.default_rng(seed)
+        self.plan_rng = _plan_rng(seed)
         for sampler in self._samplers.values():
             sampler.restart()
 
     def _redraw(self, i: int) -> None:
-        self.plan_ids[i], plan = self.source.draw(self.rng)
+        self.plan_ids[i], plan = self.source.draw(self.plan_rng)
         self.plans[i] = plan
         self.world.set_plan(i, plan)
         self.lidar.assign(i, plan.wall_edges)
@@ -324,3 +326,9 @@ class ExploreEnv(EnvBase):
         if reward is not None:
             out["reward"] = as_t(reward.reshape(*b, 1))
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+
+def _plan_rng(seed: int | None) -> np.random.Generator:
+    """Plan draws have a stream of their own, so a seed gives the same sequence of plans
+    however long the episodes in them ran (noise and starts draw from the other)."""
+    return np.random.default_rng(None if seed is None else [int(seed), 1])
