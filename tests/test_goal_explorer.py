@@ -122,11 +122,12 @@ def test_the_learned_choice_runs_at_the_control_level_like_the_frontier(tmp_path
 
 
 def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path):
-    """A smoke run of ``+experiment=explorer``: train rows name train-split plans, test rows
-    val-split plans; killed after its first checkpoint it resumes to the end."""
+    """A smoke run of ``+experiment=explorer`` (two robots, T = 60 steps, so that each ends
+    episodes): train rows name train-split plans, test rows val-split plans; killed after
+    its first checkpoint it resumes to the end."""
     out = tmp_path / "run"
     env = {**os.environ, "MAPEXPLORE_KILL_AFTER_CHECKPOINT": "80"}
-    args = (*EXPLORER, "seed=0", f"hydra.run.dir={out}")
+    args = (*EXPLORER, "seed=0", "train.num_envs=2", "budget.max_steps=60", f"hydra.run.dir={out}")
     killed = run_app(*args, env=env)
     assert killed.returncode == -9, killed.stderr[-3000:]
     done = run_app(*args)

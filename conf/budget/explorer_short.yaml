@@ -7,6 +7,6 @@ frames_per_batch: 32
 updates_per_batch: 8
 max_steps: 2500         # control steps per training episode (T): 25 per m² of the largest plan
 eval_every: 3000
-eval_episodes_periodic: 5
+eval_episodes_periodic: 10
 eval_episodes: 10
 exploration_frames: 4000

@@ -46,6 +46,7 @@ CANDIDATE_FEATURES = (
     "straight_m",  # straight-line distance / 10 m
     "candidates",  # how many goals there are / max_candidates
     "known",  # share of the map's cells known
+    "from_last_goal",  # distance to the goal of the last decision / 10 m, at most 1
 )
 #: Metres per unit of the distance features (``path_m``, ``extra_path_m``, ``straight_m``).
 FEATURE_SCALE_M = 10.0
@@ -98,6 +99,12 @@ def candidate_features(
     heading = np.arctan2(xy[:, 1] - pose[1], xy[:, 0] - pose[0]) - pose[2]
     turn = np.abs((heading + math.pi) % (2 * math.pi) - math.pi) / math.pi
     lengths = cands.lengths[:n]
+    last = explorer._plan  # the goal being driven to, chosen by the last decision
+    if last is None:
+        from_last = np.ones(n)
+    else:
+        gx, gy = explorer._xy(*last.goal)
+        from_last = np.minimum(np.hypot(xy[:, 0] - gx, xy[:, 1] - gy) / FEATURE_SCALE_M, 1.0)
     feats[:n] = np.stack(
         [
             np.ones(n),
@@ -110,6 +117,7 @@ def candidate_features(
             np.hypot(xy[:, 0] - pose[0], xy[:, 1] - pose[1]) / FEATURE_SCALE_M,
             np.full(n, len(cands.goals) / k),
             np.full(n, 1.0 - unknown.mean()),
+            from_last,
         ],
         axis=-1,
     )
