@@ -147,3 +147,41 @@ def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path
                  f"hydra.run.dir={tmp_path / 'ev'}")  # fmt: skip
     assert ev.returncode == 0, ev.stderr[-3000:]
     assert _rows(tmp_path / "ev")[0]["floorplan"] == "maze"
+
+
+def test_the_committed_explorer_maps_a_built_in_plan_without_training(tmp_path):
+    """The default explorer's weights are in the repository (analysis/weights): ``mode=eval``
+    runs them on a plan they never saw, as on a fresh clone."""
+    weights = ROOT / "analysis" / "weights" / "goal_dqn_rooms.pt"
+    assert weights.is_file() and weights.stat().st_size < 5_000_000
+    out = tmp_path / "ev"
+    proc = run_app("mode=eval", f"checkpoint={weights}", "env.floorplan=apartment",
+                   "eval.starts=first", "eval.repeats=1", "eval.steps_per_m2=25",
+                   "env.lidar.max_range=3.5", "budget=smoke", f"hydra.run.dir={out}")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    row = _rows(out)[0]
+    assert row["floorplan"] == "apartment" and row["success"] == "1", row
+
+
+def test_the_rescuer_takes_the_nearest_goal_while_the_map_does_not_grow():
+    from mapexplore.agents.frontier import Candidates
+    from mapexplore.envs.decision import GoalExplorer
+    from mapexplore.floorplan.model import GridSpec
+
+    class Farthest(torch.nn.Module):
+        def forward(self, obs):
+            return torch.arange(16, dtype=torch.float32).expand(obs.shape[0], 16)
+
+    grid = GridSpec(origin_x=0.0, origin_y=0.0, width=40, height=40, resolution=0.05)
+    x = GoalExplorer(grid, 0.1, 0.2, 1.0, qnet=Farthest(), max_candidates=16,
+                     sensor_range=3.5, rescue_steps=10, rescue_area_m2=1.0)  # fmt: skip
+    cands = Candidates([(5, 5), (10, 10), (20, 20)], np.array([0.3, 0.6, 1.2]),
+                       np.array([6, 12, 24]), np.ones(3), None)  # fmt: skip
+    ternary = np.zeros((40, 40), dtype=np.int8)
+    x._seen = (ternary, np.zeros(3))
+    x.known = list(range(0, 11 * 1000, 1000))  # 1000 cells (2.5 m²) a step: growing
+    assert x.choose(cands) == 2 and x.rescues == 0
+    x.known = [500] * 11  # no growth over the window
+    assert x.choose(cands) == 0 and x.rescues == 1 and x.decisions == 2
+    x.rescue_steps = 0
+    assert x.choose(cands) == 2

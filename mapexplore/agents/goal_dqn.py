@@ -50,6 +50,10 @@ class GoalDQNParams:
     stall_area_m2: float = 0.02
     min_frontier_size: float = 0.3
     progress_timeout: int = 50
+    #: tests only: choose the nearest goal when the map grew by less than rescue_area_m2
+    #: over the last rescue_steps control steps (0: never)
+    rescue_steps: int = 100
+    rescue_area_m2: float = 1.0
 
     def __post_init__(self) -> None:
         if self.max_candidates < 1 or self.decide_every < 1:
@@ -175,6 +179,8 @@ class GoalDQNAgent(QLearner):
             max_candidates=params.max_candidates,
             sensor_range=sensor_range,
             decide_when_seen=params.decide_when_seen,
+            rescue_steps=params.rescue_steps,
+            rescue_area_m2=params.rescue_area_m2,
         )
         return env, explorer
 

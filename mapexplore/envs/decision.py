@@ -132,24 +132,54 @@ class GoalExplorer(FrontierExplorer):
     ``planner_every`` steps, blacklisted). It runs in the control env like any explorer, so
     its tests, rows, poses and GIFs are those of the frontier entrants.
 
+    A rescuer, as Chen et al. (2019) pair with their learned explorer: when the map has grown
+    by less than ``rescue_area_m2`` over the last ``rescue_steps`` control steps, the nearest
+    goal is chosen instead of the learned one until it grows again (``rescues`` counts those
+    decisions, ``decisions`` all of them). ``rescue_steps=0`` turns it off.
+
     Args:
         qnet: Module from the candidate observation ``(k * F)`` to ``k`` Q-values.
         max_candidates: Goal slots k.
         sensor_range: The lidar's range (m).
+        rescue_steps, rescue_area_m2: The rescuer's window and the growth it expects.
         *args, **kwargs: :class:`FrontierExplorer`'s.
     """
 
     def __init__(self, *args, qnet, max_candidates: int, sensor_range: float,
-                 decide_when_seen: bool = False, **kwargs) -> None:  # fmt: skip
+                 decide_when_seen: bool = False, rescue_steps: int = 0,
+                 rescue_area_m2: float = 1.0, **kwargs) -> None:  # fmt: skip
         self.qnet, self.k, self.sensor_range = qnet, int(max_candidates), float(sensor_range)
         self.decide_when_seen = bool(decide_when_seen)
+        self.rescue_steps, self.rescue_area_m2 = int(rescue_steps), float(rescue_area_m2)
         super().__init__(*args, **kwargs)
+
+    def reset(self) -> None:
+        super().reset()
+        self.known: list[int] = []
+        self.rescues = self.decisions = 0
+
+    def control(self, ternary: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        if self.rescue_steps:
+            self.known.append(int(np.count_nonzero(ternary != UNKNOWN)))
+            del self.known[: -self.rescue_steps - 1]
+        return super().control(ternary, pose)
+
+    def stalled(self) -> bool:
+        """Whether the map grew by less than ``rescue_area_m2`` over ``rescue_steps``."""
+        if not self.rescue_steps or len(self.known) <= self.rescue_steps:
+            return False
+        grown = (self.known[-1] - self.known[0]) * self.grid.resolution**2
+        return grown < self.rescue_area_m2
 
     def plan(self, ternary: np.ndarray, pose: np.ndarray):
         self._seen = (ternary, pose)
         return super().plan(ternary, pose)
 
     def choose(self, cands: Candidates) -> int:
+        self.decisions += 1
+        if self.stalled():
+            self.rescues += 1
+            return 0
         obs, mask = candidate_features(self, cands, *self._seen, self.k, self.sensor_range)
         with torch.no_grad():
             q = self.qnet(obs.unsqueeze(0)).squeeze(0)
