@@ -1,14 +1,16 @@
-"""The goal-choosing explorer's training runs as a results page.
+"""Training runs on generated plans (the goal-choosing explorer's, the reactive entrant's) as
+a results page.
 
     python analysis/build_explorer.py runs/sweeps/explorer/explorer_short \
         --out analysis/results/explorer/explorer_short
 
-Reads each run (``seed=*``) of an ``+experiment=explorer`` sweep: its ``summary.json`` and
-``episodes.csv``. The periodic and final tests ran on held-out ``val`` plans from their first
-starts; the nearest-frontier explorer is run here on the same plans, with the same sensor and
-T, as the reference. Writes ``runs.csv``, ``val_tests.csv`` (every test episode beside the
-reference's), ``curves.png`` (training success and the val path ratio against decisions)
-and ``README.md``; every number on the page is read from those files.
+Reads each run (``seed=*``) of an ``+experiment=explorer`` (or ``reactive``) sweep: its
+``summary.json`` and ``episodes.csv``. The periodic and final tests ran on held-out ``val``
+plans from their first starts; the nearest-frontier explorer is run here on the same plans,
+with the same sensor and T, as the reference. Writes ``runs.csv``, ``val_tests.csv`` (every
+test episode beside the reference's), ``curves.png`` (training success and the val path
+ratio against frames: decisions or control steps) and ``README.md``; every number on the
+page is read from those files.
 """
 
 from __future__ import annotations
@@ -90,13 +92,13 @@ def curves(tests: pd.DataFrame, train: pd.DataFrame, out: Path) -> Path:
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
     for seed, g in train.groupby("seed"):
         a.plot(g.env_steps, g.success.rolling(20, min_periods=1).mean(), label=f"seed {seed}")
-    a.set(xlabel="decisions", ylabel="training episodes at C (last 20)", ylim=(0, 1.05))
+    a.set(xlabel="frames", ylabel="training episodes at C (last 20)", ylim=(0, 1.05))
     for seed, g in tests[tests.eval_set == "periodic"].groupby("seed"):
         ok = g[(g.success == 1) & (g.ref_success == 1)].groupby("env_steps")
         ratio = ok.trajectory_length_m.sum() / ok.ref_path_m.sum()
         b.plot(ratio.index, ratio.values, marker="o", label=f"seed {seed}")
     b.axhline(1.0, color="grey", ls=":", lw=1)
-    b.set(xlabel="decisions", ylabel="val path / nearest frontier's (both at C)")
+    b.set(xlabel="frames", ylabel="val path / nearest frontier's (both at C)")
     for ax in (a, b):
         ax.legend()
     fig.tight_layout()
@@ -113,13 +115,15 @@ def _md(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def page(runs: pd.DataFrame, sweep: Path, budget: str) -> str:
+def page(runs: pd.DataFrame, study: str, algo: str, budget: str) -> str:
     ratio = runs.path_ratio
     spread = f"{ratio.mean():.3f} (range {ratio.min():.3f}–{ratio.max():.3f})"
+    if ratio.isna().all():
+        spread = "none (no final-test plan that both mapped)"
     return "\n".join([
-        f"# The goal-choosing explorer, budget `{budget}`",
+        f"# `algo={algo}` on generated plans, budget `{budget}`",
         "",
-        f"Runs of `+experiment=explorer budget={budget}` ({len(runs)} seeds; how they were "
+        f"Runs of `+experiment={study} budget={budget}` ({len(runs)} seeds; how they were "
         "made: [COMMANDS.md](COMMANDS.md)). Each trained on `gen:rooms/train` and was tested "
         "during and after training on `gen:rooms/val` plans from their first starts. The "
         "nearest-frontier explorer ran on the same plans with the same sensor and T. "
@@ -146,8 +150,9 @@ def main(argv=None) -> None:
             "trajectory_length_m", "actions", "ref_success", "ref_path_m"]  # fmt: skip
     tests[keep].to_csv(args.out / "val_tests.csv", index=False)
     curves(tests, train, args.out)
-    budget = _config(next(args.sweep.glob("seed=*")))["budget"]["name"]
-    (args.out / "README.md").write_text(page(runs, args.sweep, budget))
+    config = _config(next(args.sweep.glob("seed=*")))
+    text = page(runs, config["study"], config["algo"]["name"], config["budget"]["name"])
+    (args.out / "README.md").write_text(text)
     print((args.out / "README.md").read_text())
 
 
