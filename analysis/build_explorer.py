@@ -68,10 +68,11 @@ def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
         both = final[(final.success == 1) & (final.ref_success == 1)]
         runs.append({
             "seed": seed,
-            "decisions": s["frames"],
+            "frames": s["frames"],
             "train_time_s": s["train_time_s"],
             "train_episodes": s["train_episodes"],
             "val_plans": len(final),
+            "completeness": round(final.map_completeness.mean(), 3),
             "at_c": int(final.success.sum()),
             "ref_at_c": int(final.ref_success.sum()),
             "path_m": round(both.trajectory_length_m.mean(), 3),
@@ -123,7 +124,8 @@ def page(runs: pd.DataFrame, study: str, algo: str, budget: str) -> str:
     return "\n".join([
         f"# `algo={algo}` on generated plans, budget `{budget}`",
         "",
-        f"Runs of `+experiment={study} budget={budget}` ({len(runs)} seeds; how they were "
+        f"Runs of `+experiment={study} budget={budget}` ({len(runs)} "
+        f"seed{'s' if len(runs) != 1 else ''}; how they were "
         "made: [COMMANDS.md](COMMANDS.md)). Each trained on `gen:rooms/train` and was tested "
         "during and after training on `gen:rooms/val` plans from their first starts. The "
         "nearest-frontier explorer ran on the same plans with the same sensor and T. "
