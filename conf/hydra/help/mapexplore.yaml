@@ -35,5 +35,6 @@ template: |
     logger   csv (default), wandb (offline), none
     +experiment=  reward_comparison, generalization, random_start, ddpg_vs_drqn, k_tuning, smoke,
                   unseen_plans, unseen_plans_smoke, fidelity (the maze comparison with the RBPF and noise),
+                  builtin_plans (the built-in plans from all starts, the benchmark's protocol),
                   explorer (goal_dqn on generated plans), reactive (DDPG with a map crop, same plans)
   ${hydra.help.footer}
