@@ -324,6 +324,19 @@ class FrontierExplorer:
         self.goal_xy, self.path_xy = None, np.zeros((0, 2))
         return np.zeros(2)
 
+    def drive(
+        self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True, first: bool = False
+    ) -> np.ndarray | None:
+        """One control step towards the committed goal, for a caller that chooses goals
+        itself (the decision env); ``None`` when a choice is due (:meth:`due`, with ``seen``)
+        or the goal was blacklisted. ``first``: the step right after a choice, taken
+        whatever is due."""
+        self._step += 1
+        if not first and (self._plan is None or self.due(ternary, pose, seen)):
+            self._step -= 1
+            return None
+        return None if self._plan is None else self.follow(ternary, pose)
+
     def follow(self, ternary: np.ndarray, pose: np.ndarray) -> np.ndarray | None:
         """The setpoint towards the current goal; ``None`` (and the goal blacklisted) when
         for ``progress_timeout`` steps neither the path shrank nor the map grew."""

@@ -351,15 +351,10 @@ class DecisionEnv(EnvBase):
             x.commit(robot.cands, k)
         first = True
         while True:
-            ternary = td.get("slam_map").numpy()
-            pose = _pose(td)
-            x._step += 1
-            if not first and (x._plan is None or x.due(ternary, pose, self.decide_when_seen)):
-                x._step -= 1
-                break
-            action = None if stop or x._plan is None else x.follow(ternary, pose)
+            ternary, pose = td.get("slam_map").numpy(), _pose(td)
+            action = None if stop else x.drive(ternary, pose, self.decide_when_seen, first)
             if action is None and not first:
-                break  # the goal was blacklisted: choose again
+                break  # a choice is due
             first = False
             td.set("action", torch.as_tensor(action if action is not None else np.zeros(2),
                                              dtype=torch.float32))  # fmt: skip
