@@ -16,6 +16,11 @@ class Agent(Protocol):
     ``explore`` is the collecting policy (with noise), ``eval_policy`` the noise-free one
     that tests use; ``update`` takes one gradient step on a sampled batch and returns its
     losses (raising ``FloatingPointError`` on a non-finite loss, before changing weights).
+
+    An agent with an env of its own (``goal_dqn``: goal decisions) also has two static
+    methods: ``build_env(cfg, params, seed, num_envs, emit_map)``, the env it trains in, in
+    place of ``prepare_env``; and ``test_env(cfg, params, agent, seed)``, the env and policy
+    its tests run.
     """
 
     explore: Any
