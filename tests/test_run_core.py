@@ -317,6 +317,25 @@ def test_identity_ignores_options_at_their_neutral_value():
     assert keys == ["budget.stop_after_successes"]
 
 
+def test_the_default_run_keeps_its_identity_without_the_collection_and_map_options():
+    """The collector, val-plan and map-crop options at their defaults leave the identity of
+    a run recorded before they existed."""
+    import copy
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from mapexplore.run.identity import training_identity
+
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        today = OmegaConf.to_container(compose("config", overrides=["budget=smoke"]), resolve=True)
+    older = copy.deepcopy(today)
+    for key in ("val_floorplan", "collector", "workers", "ray_init"):
+        del older["train"][key]
+    del older["algo"]["map_side"]
+    assert training_identity(today) == training_identity(older)
+
+
 def _functions():
     for path in sorted([*(ROOT / "mapexplore").rglob("*.py"), *(ROOT / "tests").rglob("*.py")]):
         tree = ast.parse(path.read_text())

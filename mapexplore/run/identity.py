@@ -25,6 +25,14 @@ NEUTRAL: dict[str, Any] = {
     "budget.stop_after_successes": None,
     "features.local_map_size": 0,
     "features.local_map_stride": 2,
+    "train.val_floorplan": None,
+    "train.collector": "single",
+    "train.workers": 2,
+    "train.ray_init": None,
+    "algo.map_side": 0,
+    # goal_dqn's rescuer acts in tests only: it changes nothing a run learns
+    "algo.rescue_steps": 100,
+    "algo.rescue_area_m2": 1.0,
 }
 
 
