@@ -185,3 +185,11 @@ def test_the_rescuer_takes_the_nearest_goal_while_the_map_does_not_grow():
     assert x.choose(cands) == 0 and x.rescues == 1 and x.decisions == 2
     x.rescue_steps = 0
     assert x.choose(cands) == 2
+
+
+def test_a_goal_explorer_without_slots_is_one_line(tmp_path):
+    proc = run_app("algo=goal_dqn", "algo.max_candidates=0", "budget=explorer_smoke",
+                   f"hydra.run.dir={tmp_path / 'run'}")  # fmt: skip
+    text = proc.stderr + proc.stdout
+    assert proc.returncode == 2 and "Traceback" not in text, text[-2000:]
+    assert "bad value in algo: max_candidates and decide_every must be at least 1" in text

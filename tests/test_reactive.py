@@ -9,6 +9,7 @@ from hydra import compose, initialize_config_dir
 
 from mapexplore.agents.ddpg import ActorNet, CriticNet, DDPGAgent, DDPGParams
 from mapexplore.envs.factory import make_env
+from mapexplore.errors import ConfigError
 
 from conftest import ROOT  # isort: skip
 
@@ -54,10 +55,14 @@ def test_the_cnn_reads_the_crop():
     assert sum(p.numel() for p in plain.parameters()) != sum(p.numel() for p in actor.parameters())
 
 
-def test_a_map_side_without_a_crop_in_the_observation_is_refused():
+def test_a_map_side_without_a_crop_in_the_observation_is_one_line(tmp_path):
     env = make_env(cfg("budget=smoke"))
-    with pytest.raises(ValueError, match="map crop at the end of the observation"):
+    with pytest.raises(ConfigError, match="map crop at the end of the observation"):
         DDPGAgent(87, env.action_spec, DDPGParams(map_side=32), torch.device("cpu"))
+    proc = run_app("algo.map_side=32", "budget=smoke", f"hydra.run.dir={tmp_path / 'run'}")
+    text = proc.stderr + proc.stdout
+    assert proc.returncode == 2 and "Traceback" not in text, text[-2000:]
+    assert "algo.map_side=32 needs a 32x32 map crop" in text
 
 
 def test_the_reactive_study_trains_on_generated_plans(tmp_path):

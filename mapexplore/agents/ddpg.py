@@ -27,6 +27,7 @@ from torchrl.modules import OrnsteinUhlenbeckProcessModule, ValueOperator
 from torchrl.objectives import DDPGLoss, SoftUpdate
 
 from mapexplore.agents.replay import uniform_buffer
+from mapexplore.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -103,7 +104,7 @@ class _Flat(nn.Module):
         if not map_side:
             return obs_dim
         if obs_dim <= map_side * map_side:
-            raise ValueError(
+            raise ConfigError(
                 f"algo.map_side={map_side} needs a {map_side}x{map_side} map crop at the end "
                 f"of the observation (features.parts local_map), got {obs_dim} values"
             )
