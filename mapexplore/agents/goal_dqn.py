@@ -24,7 +24,6 @@ from torchrl.modules import MLP, EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, SoftUpdate
 
 from mapexplore.agents.dqn import QLearner
-from mapexplore.agents.replay import uniform_buffer
 
 
 @dataclass(frozen=True)
@@ -123,11 +122,9 @@ class GoalDQNAgent(QLearner):
         self.target_updater = SoftUpdate(self.loss, tau=params.tau)
         self.optim = torch.optim.Adam(self.loss.parameters(), lr=params.lr)
 
-    def make_buffer(self, size: int, device: torch.device):
-        return uniform_buffer(size, self.params.batch_size, device)
-
     @staticmethod
     def prepare_env(env, params: GoalDQNParams):
+        """Unused: the agent builds its own env (:meth:`build_env`)."""
         return env
 
     @staticmethod

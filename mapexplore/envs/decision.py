@@ -57,12 +57,13 @@ PASSED = ("true_pose", "slam_pose", "map_completeness", "plan_id", "start_id", "
 @dataclass(frozen=True)
 class GoalReward:
     """The reward of one decision: ``-path * length_m + success (at C) - stall`` (when the
-    decision mapped less than ``stall_area_m2``). Weights are ``algo.reward_*``."""
+    decision mapped less than ``stall_area_m2``). Weights are ``algo.reward_*`` and
+    ``algo.stall_area_m2`` (:class:`~mapexplore.agents.goal_dqn.GoalDQNParams`)."""
 
-    path: float = 1.0
-    success: float = 5.0
-    stall: float = 0.5
-    stall_area_m2: float = 0.02
+    path: float
+    success: float
+    stall: float
+    stall_area_m2: float
 
     TERMS = ("path", "success", "stall")
 
