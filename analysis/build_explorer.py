@@ -36,6 +36,7 @@ def reference(plan_name: str, run: Path) -> dict:
     from omegaconf import OmegaConf
 
     from mapexplore.config import register_resolvers
+    from mapexplore.envs.episode import episode_values
     from mapexplore.evaluation import evaluate
     from mapexplore.floorplan.generate import generated_key
     from mapexplore.policies import FrontierSource
@@ -46,9 +47,9 @@ def reference(plan_name: str, run: Path) -> dict:
     cfg.algo = OmegaConf.create({"name": "frontier", "gain_scale": 0.0})  # nearest frontier
     env, policy = FrontierSource().make(cfg, int(cfg.seed) + 10_000)
     env.set_seed(int(cfg.seed) + 10_000)
-    ep = evaluate(policy, env, 1, keep="none").episodes[0].last["next", "episode"]
-    return {"ref_success": int(ep["success"].item()),
-            "ref_path_m": round(float(ep["trajectory_length_m"].item()), 4)}  # fmt: skip
+    ep = episode_values(evaluate(policy, env, 1, keep="none").episodes[0].last["next", "episode"])
+    return {"ref_success": int(ep["success"]),
+            "ref_path_m": round(ep["trajectory_length_m"], 4)}  # fmt: skip
 
 
 def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:

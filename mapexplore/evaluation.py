@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from mapexplore.envs.episode import episode_field
 from mapexplore.errors import ConfigError
 from mapexplore.protocols import StoppingPolicy
 
@@ -85,8 +86,8 @@ class EpisodeResult:
     def score(self) -> tuple[float, float]:
         """Highest completeness first, then the shortest path."""
         ep = self.last.get(("next", "episode"))
-        completeness = round(float(ep["map_completeness"].max()), 6)
-        return completeness, -round(float(ep["trajectory_length_m"].max()), 4)
+        completeness = round(float(episode_field(ep, "map_completeness").max()), 6)
+        return completeness, -round(float(episode_field(ep, "trajectory_length_m").max()), 4)
 
 
 @dataclass
@@ -107,6 +108,7 @@ class Evaluation:
     files: bool = True
     episodes: list[EpisodeResult] = field(default_factory=list)
     source: object | None = None
+    terms: tuple[str, ...] = ()  # the reward terms of the env the episodes ran in
 
     def best_episode(self) -> EpisodeResult | None:
         kept = [e for e in self.episodes if e.traj is not None]
@@ -124,11 +126,12 @@ def evaluate(
     """
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from mapexplore.envs.factory import find_transform
+    from mapexplore.envs.factory import find_transform, reward_terms
     from mapexplore.envs.step import EpisodeStep
 
     base = env.base_env
-    result = Evaluation(base.plan, eval_set, tag, files=keep != "none", source=base.source)
+    result = Evaluation(base.plan, eval_set, tag, files=keep != "none", source=base.source,
+                        terms=tuple(reward_terms(env)))  # fmt: skip
     max_steps = find_transform(env, EpisodeStep).max_steps
     if isinstance(policy, torch.nn.Module):
         policy.eval()

@@ -117,46 +117,55 @@ class EpisodeWriter:
         return floorplan, starts[start_id] if 0 <= start_id < len(starts) else "random"
 
     def write_finished(
-        self, data: TensorDictBase, phase: str, env_steps: int, end_reason: str | None = None
+        self,
+        data: TensorDictBase,
+        phase: str,
+        env_steps: int,
+        end_reason: str | None = None,
+        terms=None,
     ) -> list[dict]:
         """Write a row for every step of ``data`` that ended an episode; return the rows.
 
         ``end_reason`` overrides the reason read from the episode (``success`` or
-        ``truncated``) for a policy that stopped it itself (``no_frontier``).
+        ``truncated``) for a policy that stopped it itself (``no_frontier``). ``terms`` are
+        the reward terms of the env that made ``data`` (default: this writer's); a column
+        ``reward_<term>`` of a term that env does not pay is left blank (``goal_dqn``'s
+        control-level tests).
         """
+        from mapexplore.envs.episode import episode_values
+
         done = data.get(("next", "done")).reshape(-1)
         if not done.any():
             return []
         nxt = data.get("next").reshape(-1)[done]
+        terms = self.term_names if terms is None else list(terms)
         rows = []
         for i in range(nxt.shape[0]):
-            ep = nxt[i].get("episode")
+            ep = episode_values(nxt[i].get("episode"), terms)
             floorplan, start = self.plan_of(phase, nxt[i])
-            success = bool(ep["success"].item())
+            success = bool(ep["success"])
             row = {
                 "phase": phase,
                 "episode": self.count[phase],
                 "env_steps": env_steps,
-                "map_completeness": round(float(ep["map_completeness"].item()), 6),
+                "map_completeness": round(ep["map_completeness"], 6),
                 "success": int(success),
                 "end_reason": end_reason or ("success" if success else "truncated"),
-                "reward": round(float(ep["reward"].item()), 6),
-                **{  # blank for a term the step's env does not pay (goal_dqn's tests)
-                    f"reward_{t}": round(float(ep[f"reward_{t}"].item()), 6)
-                    if f"reward_{t}" in ep.keys()
-                    else ""
+                "reward": round(ep["reward"], 6),
+                **{
+                    f"reward_{t}": round(ep[f"reward_{t}"], 6) if f"reward_{t}" in ep else ""
                     for t in self.term_names
                 },
-                "crash_steps": int(ep["crash_steps"].item()),
-                "trajectory_length_m": round(float(ep["trajectory_length_m"].item()), 4),
-                "actions": int(ep["actions"].item()),
+                "crash_steps": int(ep["crash_steps"]),
+                "trajectory_length_m": round(ep["trajectory_length_m"], 4),
+                "actions": int(ep["actions"]),
                 "floorplan": floorplan,
                 "start": start,
                 "seed": self.seed,
                 "wall_time_s": round(time.time() - self.t0, 2),
                 "eval_set": self.eval_set if phase == "eval" else "",
-                "pose_error_m": round(float(ep["pose_error_m"].item()), 4),
-                "n_eff_min": round(float(ep["n_eff_min"].item()), 2),
+                "pose_error_m": round(ep["pose_error_m"], 4),
+                "n_eff_min": round(ep["n_eff_min"], 2),
             }
             self.count[phase] += 1
             self._csv.writerow(row)

@@ -97,6 +97,8 @@ def run_rollout(
     ``map.pgm``/``map.yaml`` (ROS map_server), ``trajectory.csv``, ``summary.json`` and,
     with ``gif``, ``episode.gif``; returns the summary.
     """
+    from mapexplore.envs.episode import episode_values
+    from mapexplore.envs.factory import reward_terms
     from mapexplore.render import render_frame, save_animation
 
     out_dir = run.path
@@ -131,16 +133,16 @@ def run_rollout(
     if gif and frames:
         save_animation(frames, out_dir / "episode.gif", fps=10)
     length = float(np.hypot(*np.diff(traj[:, :2], axis=0).T).sum())
-    episode = td["episode"]
+    episode = episode_values(td["episode"], reward_terms(env))
     summary = {
         "floorplan": plan.name,
         "start": env.base_env.start_names[0],
-        "steps": int(episode["actions"].item()),
+        "steps": int(episode["actions"]),
         "map_completeness": round(c, 4),
-        "success": bool(episode["success"].item()),
-        "reward": round(float(episode["reward"].item()), 4),
-        **{k: round(float(v.item()), 4) for k, v in episode.items() if k.startswith("reward_")},
-        "crash_steps": int(episode["crash_steps"].item()),
+        "success": bool(episode["success"]),
+        "reward": round(episode["reward"], 4),
+        **{k: round(v, 4) for k, v in episode.items() if k.startswith("reward_")},
+        "crash_steps": int(episode["crash_steps"]),
         "contact_steps": contacts,
         "trajectory_length_m": round(length, 3),
     }

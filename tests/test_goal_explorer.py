@@ -15,6 +15,7 @@ from torchrl.envs.utils import check_env_specs
 
 from mapexplore.agents.goal_dqn import GoalDQNAgent, GoalDQNParams
 from mapexplore.envs.decision import CANDIDATE_FEATURES, DecisionEnv
+from mapexplore.envs.episode import episode_field, episode_values
 
 from conftest import ROOT  # isort: skip
 
@@ -57,18 +58,18 @@ def test_a_decision_drives_to_its_goal_and_pays_minus_the_path():
     assert np.all(np.diff(lengths) >= 0)
     steps, paid = [], 0.0
     for _ in range(400):
-        before = int(td["episode", "actions"])
+        before = int(episode_field(td["episode"], "actions"))
         td["action"] = torch.tensor(0)
         td = env.step(td)
         nxt = td["next"]
-        steps.append(int(nxt["episode", "actions"]) - before)
+        steps.append(int(episode_field(nxt["episode"], "actions")) - before)
         paid += float(nxt["reward"])
         if nxt["done"].item():
             break
         td = env.step_mdp(td)
     assert nxt["done"].item()
     assert 1 <= min(steps) and max(steps) <= params.decide_every
-    ep = nxt["episode"]
+    ep = episode_values(nxt["episode"], env.reward_terms)
     assert float(ep["reward_path"]) == pytest.approx(-float(ep["trajectory_length_m"]), abs=1e-3)
     assert float(ep["reward"]) == pytest.approx(paid, abs=1e-3)
     bonus = params.reward_success * float(nxt["success"].item())
@@ -117,8 +118,9 @@ def test_the_learned_choice_runs_at_the_control_level_like_the_frontier(tmp_path
     test_env, policy = GoalDQNAgent.test_env(c, params, agent, 5)
     result = evaluate(policy, test_env, 1, keep="best")
     ep = result.episodes[0]
-    assert len(ep.poses) == int(ep.last["next", "episode", "actions"]) + 1
-    assert bool(ep.last["next", "episode", "success"])
+    totals = episode_values(ep.last["next", "episode"])
+    assert len(ep.poses) == int(totals["actions"]) + 1
+    assert bool(totals["success"])
 
 
 def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path):

@@ -8,7 +8,9 @@ from conftest import run_app
 from hydra import compose, initialize_config_dir
 
 from mapexplore.agents.ddpg import ActorNet, CriticNet, DDPGAgent, DDPGParams
-from mapexplore.envs.factory import make_env
+from mapexplore.envs.arrays import StepArrays
+from mapexplore.envs.factory import find_transform, make_env
+from mapexplore.envs.features import Features
 from mapexplore.errors import ConfigError
 
 from conftest import ROOT  # isort: skip
@@ -29,7 +31,13 @@ def test_the_map_crop_ends_the_observation_row_by_row():
     assert crop.shape == (2, 8, 8)
     assert obs.shape[-1] == 80 + 3 + 64
     assert torch.equal(obs[:, -64:], crop.reshape(2, 64))
-    assert torch.equal(obs[:, :80], td["lidar"])  # the other parts keep their order
+    features = find_transform(env, Features)
+    parts = features.split(obs)
+    assert list(parts) == ["lidar", "pose", "local_map_flat"]  # sorted, the crop last
+    assert torch.equal(parts["local_map_flat"], crop.reshape(2, 64))
+    lidar = next(p for p in features.parts if p.out_key == "lidar")
+    expected = torch.from_numpy(lidar.compute(StepArrays(td, 2), None))
+    assert torch.equal(parts["lidar"], expected)  # the other parts keep their order
 
 
 def test_a_map_part_without_a_crop_is_one_line(tmp_path):

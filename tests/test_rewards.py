@@ -10,7 +10,8 @@ from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from mapexplore.envs.factory import ConfigError, find_transform, make_env
+from mapexplore.envs.episode import episode_values
+from mapexplore.envs.factory import ConfigError, find_transform, make_env, reward_terms
 from mapexplore.rewards import (
     AreaGain,
     Curiosity,
@@ -211,17 +212,17 @@ def test_episode_metrics_add_up():
     env = make_env(cfg("reward=oracle", "env.start=entrance", "episode.max_steps=30"))
     first, rows = _drive(env, 40, action=(0.22, 0.3))
     assert len(rows) == 30 and rows["truncated"][-1].all()  # T = 30 truncates
-    ep = rows["episode"][-1]
-    assert ep["actions"].item() == 30
-    assert ep["reward"].item() == pytest.approx(rows["reward"].sum().item(), abs=1e-4)
+    ep = episode_values(rows["episode"][-1], reward_terms(env))
+    assert ep["actions"] == 30
+    assert ep["reward"] == pytest.approx(rows["reward"].sum().item(), abs=1e-4)
     for term in ("area_gain", "crashed", "map_completed"):
         paid = rows["reward_terms", term].sum().item()
-        assert ep[f"reward_{term}"].item() == pytest.approx(paid, abs=1e-4)
-    assert ep["crash_steps"].item() == rows["crash"].sum().item()
+        assert ep[f"reward_{term}"] == pytest.approx(paid, abs=1e-4)
+    assert ep["crash_steps"] == rows["crash"].sum().item()
     poses = torch.cat([first["true_pose"][None], rows["true_pose"]])[:, :2]
     length = (poses[1:] - poses[:-1]).norm(dim=-1).sum().item()
-    assert ep["trajectory_length_m"].item() == pytest.approx(length, rel=1e-4)
-    assert ep["map_completeness"].item() == rows["map_completeness"][-1].item()
+    assert ep["trajectory_length_m"] == pytest.approx(length, rel=1e-4)
+    assert ep["map_completeness"] == rows["map_completeness"][-1].item()
 
 
 def test_train_and_eval_envs_match():

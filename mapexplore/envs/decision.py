@@ -32,6 +32,7 @@ from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from mapexplore.agents.frontier import Candidates, FrontierExplorer
+from mapexplore.envs.episode import EPISODE_FIELDS, episode_columns, episode_field
 from mapexplore.slam.grid import UNKNOWN
 
 #: Per-candidate features, in order.
@@ -270,11 +271,7 @@ class DecisionEnv(EnvBase):
         inner = env.full_observation_spec
         keep = [*PASSED, "episode"] + (["slam_map"] if self.emit_map else [])
         obs = Composite({k: inner[k].clone() for k in keep}, shape=())
-        episode = obs["episode"]
-        for key in [k for k in episode.keys() if k.startswith("reward_")]:
-            del episode[key]
-        for term in GoalReward.TERMS:
-            episode[f"reward_{term}"] = episode["reward"].clone()
+        obs["episode"] = Unbounded((len(episode_columns(GoalReward.TERMS)),), dtype=torch.float32)
         obs["observation"] = Unbounded((self.k * len(CANDIDATE_FEATURES),), dtype=torch.float32)
         obs["action_mask"] = Binary(n=self.k, shape=(self.k,), dtype=torch.bool)
         b = self.batch_size
@@ -297,12 +294,11 @@ class DecisionEnv(EnvBase):
     def _out(self, robot: _Robot, td: TensorDictBase) -> TensorDict:
         keys = [*PASSED, "episode"] + (["slam_map"] if self.emit_map else [])
         out = td.select(*keys).clone()
-        episode = out.get("episode")
-        for key in [k for k in episode.keys() if k.startswith("reward_")]:
-            del episode[key]
-        out.set(("episode", "reward"), torch.tensor([sum(robot.returns.values())]))
-        for term, value in robot.returns.items():
-            out.set(("episode", f"reward_{term}"), torch.tensor([value]))
+        # the control env's totals with the decision reward's in place of its reward's
+        episode = out.get("episode")[: len(EPISODE_FIELDS)].clone()
+        episode[EPISODE_FIELDS.index("reward")] = sum(robot.returns.values())
+        returns = torch.tensor([robot.returns[t] for t in GoalReward.TERMS], dtype=torch.float32)
+        out.set("episode", torch.cat([episode, returns]))
         obs, mask = self._observe(robot)
         out.set("observation", obs)
         out.set("action_mask", mask)
@@ -343,7 +339,7 @@ class DecisionEnv(EnvBase):
     def _decide(self, robot: _Robot, k: int) -> TensorDict:
         """Drive robot to candidate ``k`` until the next decision; its step's output."""
         x, td = robot.explorer, robot.td
-        start_len = float(td.get(("episode", "trajectory_length_m")))
+        start_len = float(episode_field(td.get("episode"), "trajectory_length_m"))
         known0 = int(np.count_nonzero(td.get("slam_map").numpy() != UNKNOWN))
         stop = robot.cands is None
         if not stop:
@@ -366,7 +362,7 @@ class DecisionEnv(EnvBase):
             td = robot.env.step_mdp(td)
         nxt = td.get("next") if "next" in td.keys() else td
         done = bool(nxt.get("done").any()) or stop
-        length = float(nxt.get(("episode", "trajectory_length_m"))) - start_len
+        length = float(episode_field(nxt.get("episode"), "trajectory_length_m")) - start_len
         new_area = (
             int(np.count_nonzero(nxt.get("slam_map").numpy() != UNKNOWN)) - known0
         ) * x.grid.resolution**2

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
@@ -61,61 +61,79 @@ class MapCompletion(Transform):
         return observation_spec
 
 
-class EpisodeMetrics(Transform):
-    """Running episode totals under ``episode``: the columns every thesis table is built from.
+#: The first columns of the ``episode`` tensor; one ``reward_<term>`` column per reward term
+#: follows (:func:`episode_columns`).
+EPISODE_FIELDS = (
+    "map_completeness",
+    "success",
+    "reward",
+    "crash_steps",
+    "trajectory_length_m",
+    "actions",
+    "pose_error_m",
+    "n_eff_min",
+)
 
-    Read them on the step where ``done`` is set: ``map_completeness`` (final), ``success``,
-    ``reward`` and ``reward_<term>`` (sums of what each term paid), ``crash_steps``,
-    ``trajectory_length_m`` (true pose), ``actions`` and ``pose_error_m`` (mean distance
-    between the SLAM pose estimate and the true pose over the episode's steps; 0 with the
-    ground-truth mapper) and ``n_eff_min`` (the smallest effective sample size of a particle
-    filter over the episode; 1 for the single-hypothesis mappers). They restart at every
-    reset.
+
+def episode_columns(terms=()) -> tuple[str, ...]:
+    """The columns of the ``episode`` tensor of an env whose reward terms are ``terms``."""
+    return (*EPISODE_FIELDS, *(f"reward_{t}" for t in terms))
+
+
+def episode_field(episode: torch.Tensor, name: str, terms=()) -> torch.Tensor:
+    """Column ``name`` of an ``episode`` tensor ``(..., K)``, as ``(..., 1)``."""
+    j = episode_columns(terms).index(name)
+    return episode[..., j : j + 1]
+
+
+def episode_values(episode: torch.Tensor, terms=()) -> dict[str, float]:
+    """One robot's ``episode`` tensor as ``{column: value}``; the ``reward_<term>`` columns
+    only when ``terms`` has the width of the tensor (an env that pays other terms leaves
+    them out)."""
+    row = episode.reshape(-1).tolist()
+    names = episode_columns(terms) if len(row) == len(EPISODE_FIELDS) + len(terms) else ()
+    return dict(zip(names or EPISODE_FIELDS, row, strict=False))
+
+
+class EpisodeMetrics(Transform):
+    """Running episode totals, one float32 tensor ``episode`` ``(*b, K)`` whose columns are
+    :func:`episode_columns` (one tensor rather than a key each: every key of a step costs
+    TorchRL's bookkeeping at every step). Read them with :func:`episode_field` or
+    :func:`episode_values`.
+
+    Read them on the step where ``done`` is set: ``map_completeness`` (final), ``success``
+    (0 or 1), ``reward`` and ``reward_<term>`` (sums of what each term paid),
+    ``crash_steps``, ``trajectory_length_m`` (true pose), ``actions`` and ``pose_error_m``
+    (mean distance between the SLAM pose estimate and the true pose over the episode's
+    steps; 0 with the ground-truth mapper) and ``n_eff_min`` (the smallest effective sample
+    size of a particle filter over the episode; 1 for the single-hypothesis mappers). They
+    restart at every reset.
 
     Args:
         term_names: Names of the reward terms (``Reward.terms``).
     """
 
-    FIELDS = (
-        "map_completeness",
-        "success",
-        "reward",
-        "crash_steps",
-        "trajectory_length_m",
-        "actions",
-    )
-
     def __init__(self, term_names: list[str]) -> None:
         super().__init__(in_keys=[], out_keys=["episode"])
         self.term_names = list(term_names)
+        self.columns = episode_columns(self.term_names)
+        # (n, 5 + terms): reward, crash steps, length, actions, pose error sum, term shares
         self._totals: np.ndarray | None = None
-        self._n_eff: np.ndarray | None = (
-            None  # (n,) running minimum  # (n, 4 + terms): reward, crash, length, actions
-        )
-
-    def _columns(self) -> list[str]:
-        return [
-            "reward",
-            "crash_steps",
-            "trajectory_length_m",
-            "actions",
-            "pose_error_m",  # a sum here; written as the mean over the episode's actions
-            *(f"reward_{t}" for t in self.term_names),
-        ]
+        self._n_eff: np.ndarray | None = None  # (n,) running minimum
 
     def totals(self, b, completeness: np.ndarray, success: np.ndarray, device=None):
-        """The ``episode`` tensordict of the running totals, the step's completeness and
-        success (``(n, 1)`` arrays); its values are ``(*b, 1)`` tensors."""
-        block = self._totals.astype(np.float32)
-        values = {k: block[:, j : j + 1] for j, k in enumerate(self._columns())}
-        values["map_completeness"] = completeness.copy()
-        values["success"] = success.copy()
-        actions = values["actions"]
-        values["pose_error_m"] = values["pose_error_m"] / np.maximum(actions, np.float32(1.0))
-        values["actions"] = actions.astype(np.int64)
-        values["n_eff_min"] = self._n_eff.astype(np.float32).reshape(-1, 1)
-        tensors = {k: as_tensor(v, b, device) for k, v in values.items()}
-        return TensorDict(tensors, batch_size=b, device=device)
+        """The ``episode`` tensor ``(*b, K)`` of the running totals, the step's completeness
+        and success (``(n, 1)`` arrays)."""
+        n, t = len(self._totals), self._totals
+        out = np.empty((n, len(self.columns)), np.float32)
+        out[:, 0:1] = completeness
+        out[:, 1:2] = success
+        out[:, 2:6] = t[:, 0:4]
+        actions = out[:, 5:6]
+        out[:, 6:7] = t[:, 4:5].astype(np.float32) / np.maximum(actions, np.float32(1.0))
+        out[:, 7] = self._n_eff
+        out[:, 8:] = t[:, 5:]
+        return as_tensor(out, b, device)
 
     def _write(self, td: TensorDictBase) -> TensorDictBase:
         n = max(int(np.prod(td.batch_size)), 1)
@@ -130,7 +148,7 @@ class EpisodeMetrics(Transform):
         """Zero the totals of the robots being reset (all of them without ``_reset``)."""
         n = max(int(np.prod(tensordict_reset.batch_size)), 1)
         if self._totals is None or len(self._totals) != n:
-            self._totals = np.zeros((n, len(self._columns())))
+            self._totals = np.zeros((n, 5 + len(self.term_names)))
         idx = np.arange(n)
         if tensordict is not None and "_reset" in tensordict.keys():
             idx = np.nonzero(tensordict.get("_reset").reshape(n).cpu().numpy())[0]
@@ -139,21 +157,25 @@ class EpisodeMetrics(Transform):
             self._n_eff = np.ones(n)
         self._n_eff[idx] = tensordict_reset.get(N_EFF).cpu().numpy().reshape(n)[idx]
 
-    def add(self, prev: StepArrays, nxt: StepArrays) -> None:
-        """Add one step (its ``reward``, ``crash``, motion, pose error and term shares)."""
-        n = len(self._totals)
-        step = np.zeros_like(self._totals)
-        step[:, 0] = nxt.numpy("reward")[:, 0]
-        step[:, 1] = nxt.numpy("crash")[:, 0]
-        moved = nxt.numpy("true_pose")[:, :2] - prev.numpy("true_pose")[:, :2]
-        step[:, 2] = np.hypot(moved[:, 0], moved[:, 1])
-        step[:, 3] = 1.0
-        err = nxt.numpy(SLAM_POSE)[:, :2] - nxt.numpy("true_pose")[:, :2]
-        step[:, 4] = np.hypot(err[:, 0], err[:, 1])
-        for j, t in enumerate(self.term_names):
-            step[:, 5 + j] = nxt.numpy((TERMS_KEY, t))[:, 0]
-        self._totals += step
-        self._n_eff = np.minimum(self._n_eff, nxt.numpy(N_EFF)[:, 0].reshape(n))
+    def add(self, prev: StepArrays, nxt: StepArrays, paid: np.ndarray | None = None) -> None:
+        """Add one step (its ``reward``, ``crash``, motion, pose error and term shares);
+        ``paid`` is the reward's :meth:`~mapexplore.rewards.Reward.pay` block, when the caller
+        has it (otherwise ``reward`` and ``reward_terms`` are read from ``nxt``)."""
+        t = self._totals
+        if paid is None:
+            cols = [nxt.numpy("reward")[:, 0]]
+            cols += [nxt.numpy((TERMS_KEY, name))[:, 0] for name in self.term_names]
+            paid = np.stack(cols, axis=1)
+        t[:, 0] += paid[:, 0]
+        t[:, 1] += nxt.numpy("crash")[:, 0]
+        true_now = nxt.numpy("true_pose")
+        moved = true_now[:, :2] - prev.numpy("true_pose")[:, :2]
+        t[:, 2] += np.hypot(moved[:, 0], moved[:, 1])
+        t[:, 3] += 1.0
+        err = nxt.numpy(SLAM_POSE)[:, :2] - true_now[:, :2]
+        t[:, 4] += np.hypot(err[:, 0], err[:, 1])
+        t[:, 5:] += paid[:, 1:]
+        np.minimum(self._n_eff, nxt.numpy(N_EFF)[:, 0], out=self._n_eff)
 
     def _reset(self, tensordict, tensordict_reset):
         self.restart(tensordict, tensordict_reset)
@@ -166,10 +188,5 @@ class EpisodeMetrics(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         b = observation_spec.shape
-        spec = {k: Unbounded((*b, 1), dtype=torch.float32) for k in self._columns()}
-        spec["actions"] = Unbounded((*b, 1), dtype=torch.int64)
-        spec["n_eff_min"] = Unbounded((*b, 1), dtype=torch.float32)
-        spec["map_completeness"] = Bounded(0.0, 1.0, (*b, 1), dtype=torch.float32)
-        spec["success"] = Bounded(0, 1, (*b, 1), dtype=torch.bool)
-        observation_spec["episode"] = Composite(spec, shape=b)
+        observation_spec["episode"] = Unbounded((*b, len(self.columns)), dtype=torch.float32)
         return observation_spec

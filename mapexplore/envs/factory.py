@@ -181,3 +181,12 @@ def find_transform(env: TransformedEnv, cls: type):
         else:
             stack = list(getattr(t, "components", ())) + stack
     raise LookupError(f"no {cls.__name__} in the env's transforms")
+
+
+def reward_terms(env) -> list[str]:
+    """The names of the reward terms ``env`` pays (its ``reward_terms``, or its reward
+    transform's): the ``reward_<term>`` columns of its ``episode`` tensor."""
+    from mapexplore.rewards import Reward
+
+    terms = getattr(env, "reward_terms", None)
+    return list(terms) if terms else list(find_transform(env, Reward).terms)

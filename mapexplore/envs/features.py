@@ -163,8 +163,9 @@ class LocalMap(_Feature):
 
 
 class Features(Transform):
-    """The observation in one pass: each part of ``features.parts`` (thesis eq. 4.10) under
-    its own key and all of them concatenated into ``observation``.
+    """The observation in one pass: the parts of ``features.parts`` (thesis eq. 4.10)
+    concatenated into ``observation`` (:meth:`split` gives them back by name; they are not
+    keys of their own, since every key of a step costs TorchRL's bookkeeping at every step).
 
     The parts are the small feature classes above, asked for their values in turn. The
     concatenation is in the order of the parts' keys, sorted, as ``CatTensors`` orders it,
@@ -177,19 +178,32 @@ class Features(Transform):
     """
 
     def __init__(self, parts: list[_Feature], out_key: str = "observation") -> None:
-        super().__init__(in_keys=[], out_keys=[*(p.out_key for p in parts), out_key])
+        super().__init__(in_keys=[], out_keys=[out_key])
         self.parts, self.out_key = list(parts), out_key
         self._order = sorted(
             range(len(self.parts)),
             key=lambda i: (getattr(self.parts[i], "trailing", False), self.parts[i].out_key),
         )
+        self.size = sum(p.size for p in self.parts)
 
     def values(self, td: StepArrays, prev: StepArrays | None) -> dict[str, np.ndarray]:
-        """Every part's float32 ``(n, size)`` value by its key, and their concatenation
-        under ``out_key``."""
-        values = [p.compute(td, prev) for p in self.parts]
-        out = {part.out_key: value for part, value in zip(self.parts, values, strict=True)}
-        out[self.out_key] = np.concatenate([values[i] for i in self._order], axis=-1)
+        """The parts' concatenation, float32 ``(n, size)``, under ``out_key``."""
+        out = np.empty((td.n, self.size), np.float32)
+        j = 0
+        for i in self._order:
+            part = self.parts[i]
+            out[:, j : j + part.size] = part.compute(td, prev)
+            j += part.size
+        return {self.out_key: out}
+
+    def split(self, observation) -> dict:
+        """The parts of an observation ``(..., size)`` (a tensor or an array) by their keys,
+        each ``(..., part.size)``."""
+        out, j = {}, 0
+        for i in self._order:
+            part = self.parts[i]
+            out[part.out_key] = observation[..., j : j + part.size]
+            j += part.size
         return out
 
     def _write(self, td: TensorDictBase, prev: TensorDictBase | None) -> TensorDictBase:
@@ -207,8 +221,5 @@ class Features(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         b = observation_spec.shape
-        for part in self.parts:
-            observation_spec[part.out_key] = Unbounded((*b, part.size), dtype=torch.float32)
-        size = sum(p.size for p in self.parts)
-        observation_spec[self.out_key] = Unbounded((*b, size), dtype=torch.float32)
+        observation_spec[self.out_key] = Unbounded((*b, self.size), dtype=torch.float32)
         return observation_spec

@@ -39,7 +39,7 @@ class EpisodeStep(Transform):
 
     Writes what the five transforms it replaces write: ``step_count`` and ``truncated``
     (truncated at ``max_steps``), ``success`` and ``crash``, ``done`` and ``terminated``,
-    each feature part and ``observation``, ``reward`` and ``reward_terms``, and ``episode``.
+    ``observation``, ``reward`` and ``reward_terms``, and ``episode``.
 
     Args:
         max_steps: The episode's step limit ``T``.
@@ -122,11 +122,8 @@ class EpisodeStep(Transform):
         out.update(self.features.values(nxt, prev))
         t2 = time.perf_counter() if clock else 0.0
         block = self.reward.pay(prev, nxt, n)
-        nxt.put("reward", block[:, :1])
-        for j, key in enumerate(self.reward.terms, start=1):
-            nxt.put((TERMS_KEY, key), block[:, j : j + 1])
         t3 = time.perf_counter() if clock else 0.0
-        self.metrics.add(prev, nxt)
+        self.metrics.add(prev, nxt, block)
         t4 = time.perf_counter() if clock else 0.0
         values = {k: as_tensor(v, b, dev) for k, v in out.items()}
         values["reward"], values[TERMS_KEY] = self.reward.columns(block, b, dev)

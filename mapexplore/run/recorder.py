@@ -173,11 +173,10 @@ class RunDir:
 
     def episodes_for(self, env, seed: int):
         """:meth:`episodes` for ``env``'s plan, starts and reward terms."""
-        from mapexplore.envs.factory import find_transform
-        from mapexplore.rewards import Reward
+        from mapexplore.envs.factory import reward_terms
 
         plan, source = env.base_env.plan, env.base_env.source
-        terms = getattr(env, "reward_terms", None) or list(find_transform(env, Reward).terms)
+        terms = reward_terms(env)
         return self.episodes(terms, plan.name, [s.name for s in plan.starts], seed, source)
 
     # ------------------------------------------------------------------ checkpoints
@@ -290,7 +289,9 @@ class RunDir:
         writer.eval_set = evaluation.eval_set
         rows, lines = [], []
         for ep in evaluation.episodes:
-            new = writer.write_finished(ep.last, "eval", env_steps, end_reason=ep.end_reason)
+            new = writer.write_finished(
+                ep.last, "eval", env_steps, end_reason=ep.end_reason, terms=evaluation.terms
+            )
             if not new:
                 continue
             rows += new
