@@ -8,6 +8,11 @@ import pytest
 import yaml
 
 os.environ.setdefault("WANDB_MODE", "disabled")
+if "PYTEST_XDIST_WORKER" in os.environ:  # one test process per core: one thread each,
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # the apps the tests start included
+    import torch
+
+    torch.set_num_threads(1)
 
 from mapexplore.config import register_resolvers
 

@@ -1,0 +1,141 @@
+"""Hand-made goal scores over the goal explorer's candidates, against the nearest goal: how
+much a fixed weighting of the candidate features shortens the path to C.
+
+    python analysis/hand_scores.py --family rooms --out analysis/results/explorer/hand_scores
+
+Each score is ``-path_m + weight * bonus`` over the candidate features of
+:data:`~mapexplore.envs.decision.CANDIDATE_FEATURES` (``gain``: the unknown share within the
+lidar's range of the goal; ``size``: the goal's frontier size, capped at 5 m; ``gain_size``:
+their product). With weight 0 it is the nearest goal (the nearest-frontier explorer). Every
+score runs as :class:`~mapexplore.envs.decision.GoalExplorer` with the unseen-plans
+benchmark's protocol (``+experiment=unseen_plans``: 3.5 m lidar with noise, T = 25 steps per
+m², first start, one episode) on the first ``count`` plans of the family's ``val`` split,
+the rescuer on as in the learned explorer's tests. Writes ``episodes.csv`` (one row per score
+and plan) and ``README.md`` (each score's success and its path over the nearest goal's on the
+plans both mapped, with a paired bootstrap 95 % interval); every number on the page is read
+from ``episodes.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from mapexplore.envs.decision import CANDIDATE_FEATURES
+
+#: The bonuses a score may add to minus the path, by name.
+BONUSES = ("gain", "size", "gain_size")
+DEFAULT_SCORES = [("nearest", 0.0)] + [(b, w) for b in BONUSES for w in (0.5, 1.0, 2.0)]
+
+
+class HandScore(torch.nn.Module):
+    """``-path_m + weight * bonus`` for each candidate slot of an observation."""
+
+    def __init__(self, bonus: str, weight: float, slots: int) -> None:
+        super().__init__()
+        self.bonus, self.weight, self.slots = bonus, float(weight), slots
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs.unflatten(-1, (self.slots, len(CANDIDATE_FEATURES)))
+        f = {name: x[..., j] for j, name in enumerate(CANDIDATE_FEATURES)}
+        bonus = {
+            "nearest": torch.zeros_like(f["path_m"]),
+            "gain": f["unknown_near"],
+            "size": f["frontier_m"].clamp(max=1.0),
+            "gain_size": f["unknown_near"] * f["frontier_m"].clamp(max=1.0),
+        }[self.bonus]
+        return -f["path_m"] + self.weight * bonus
+
+
+def run(family: str, count: int, scores) -> pd.DataFrame:
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from mapexplore.__main__ import CONFIG_PATH
+    from mapexplore.agents.goal_dqn import GoalDQNAgent, GoalDQNParams
+    from mapexplore.config import register_resolvers
+    from mapexplore.envs.episode import episode_values
+    from mapexplore.evaluation import evaluate_on
+
+    register_resolvers()
+    torch.set_num_threads(1)
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+        cfg = compose("config", overrides=["+experiment=unseen_plans", "algo=goal_dqn"])
+    params = GoalDQNParams()
+
+    class Source:  # a policy source whose agent's scorer is the hand score
+        def __init__(self, scorer):
+            self.agent = type("HandAgent", (), {"scorer": scorer})()
+
+        def make(self, c, seed):
+            return GoalDQNAgent.test_env(c, params, self.agent, seed)
+
+    rows = []
+    for bonus, weight in scores:
+        scorer = HandScore(bonus, weight, params.max_candidates)
+        for i in range(count):
+            plan = f"gen:{family}/val/{i}"
+            c = OmegaConf.merge(cfg, {"env": {"floorplan": plan}})
+            ep = evaluate_on(c, Source(scorer)).episodes[0]
+            totals = episode_values(ep.last["next", "episode"])
+            rows.append({"score": bonus, "weight": weight, "floorplan": plan,
+                         "success": int(totals["success"]),
+                         "path_m": round(totals["trajectory_length_m"], 4)})  # fmt: skip
+            print(bonus, weight, plan, rows[-1]["success"], rows[-1]["path_m"], flush=True)
+    return pd.DataFrame(rows)
+
+
+def ratio_interval(path: np.ndarray, ref: np.ndarray, draws: int = 2000, seed: int = 0):
+    """The ratio of mean paths and its paired bootstrap 95 % interval."""
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(path), size=(draws, len(path)))
+    boot = path[idx].sum(axis=1) / ref[idx].sum(axis=1)
+    return path.sum() / ref.sum(), np.quantile(boot, 0.025), np.quantile(boot, 0.975)
+
+
+def page(episodes: pd.DataFrame, family: str) -> str:
+    ref = episodes[episodes["score"] == "nearest"].set_index("floorplan")
+    lines = [
+        f"# Hand-made goal scores on `{family}` val plans",
+        "",
+        "Made by `analysis/hand_scores.py` (see its docstring for the protocol); one episode",
+        f"per plan, {len(ref)} plans, so each interval is over plans, not seeds.",
+        "",
+        "| score | weight | at C | path / nearest goal's (95 % CI) |",
+        "| --- | --- | --- | --- |",
+    ]
+    for (score, weight), t in episodes.groupby(["score", "weight"], sort=False):
+        t = t.set_index("floorplan")
+        both = t.index[(t["success"] == 1) & (ref.loc[t.index, "success"] == 1)]
+        path, nearest = t.loc[both, "path_m"].to_numpy(), ref.loc[both, "path_m"].to_numpy()
+        r, lo, hi = ratio_interval(path, nearest)
+        lines.append(
+            f"| {score} | {weight:g} | {int(t['success'].sum())}/{len(t)} | "
+            f"{r:.3f} ({lo:.3f}–{hi:.3f}) |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", default="rooms")
+    parser.add_argument("--count", type=int, default=20)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument(
+        "--page-only", action="store_true", help="rebuild README.md from episodes.csv"
+    )
+    args = parser.parse_args()
+    out = args.out / args.family
+    out.mkdir(parents=True, exist_ok=True)
+    if not args.page_only:
+        run(args.family, args.count, DEFAULT_SCORES).to_csv(out / "episodes.csv", index=False)
+    episodes = pd.read_csv(out / "episodes.csv")
+    (out / "README.md").write_text(page(episodes, args.family))
+
+
+if __name__ == "__main__":
+    main()
