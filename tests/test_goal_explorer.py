@@ -195,3 +195,26 @@ def test_a_goal_explorer_without_slots_is_one_line(tmp_path):
     text = proc.stderr + proc.stdout
     assert proc.returncode == 2 and "Traceback" not in text, text[-2000:]
     assert "bad value in algo: max_candidates and decide_every must be at least 1" in text
+
+
+def test_hand_scores_rank_by_path_and_their_page_reads_the_episodes():
+    """``analysis/hand_scores.py``: weight 0 is the nearest goal; the page's ratios are those
+    of the episodes file (on the plans both mapped)."""
+    import importlib.util
+
+    import pandas as pd
+
+    spec = importlib.util.spec_from_file_location(
+        "hand_scores", ROOT / "analysis" / "hand_scores.py"
+    )
+    hs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hs)
+    slots, width = 4, len(CANDIDATE_FEATURES)
+    obs = torch.rand(slots, width)
+    score = hs.HandScore("gain", 0.0, slots)(obs.reshape(1, -1))
+    assert torch.equal(score[0], -obs[:, CANDIDATE_FEATURES.index("path_m")])
+    rows = [("nearest", 0.0, "a", 1, 10.0), ("nearest", 0.0, "b", 1, 20.0),
+            ("gain", 1.0, "a", 1, 8.0), ("gain", 1.0, "b", 0, 99.0)]  # fmt: skip
+    episodes = pd.DataFrame(rows, columns=["score", "weight", "floorplan", "success", "path_m"])
+    page = hs.page(episodes, "rooms")
+    assert "| gain | 1 | 1/2 | 0.800 (0.800–0.800) |" in page  # plan b: gain did not map it
