@@ -8,9 +8,8 @@ import pytest
 import yaml
 
 os.environ.setdefault("WANDB_MODE", "disabled")
-if "PYTEST_XDIST_WORKER" in os.environ:  # one test process per core: one thread each,
-    os.environ.setdefault("OMP_NUM_THREADS", "1")  # the apps the tests start included
-    import torch
+if "PYTEST_XDIST_WORKER" in os.environ:  # one test process per core: one thread each (the
+    import torch  # apps the tests start keep torch's default, as a user's run does)
 
     torch.set_num_threads(1)
 
