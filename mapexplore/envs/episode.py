@@ -10,7 +10,8 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-from mapexplore.envs.arrays import StepArrays, as_tensor
+from mapexplore.envs.arrays import StepArrays, as_tensor, batch_n
+from mapexplore.envs.kernels import add_step
 from mapexplore.envs.transforms import COMPLETENESS, N_EFF, SLAM_POSE
 from mapexplore.rewards.transform import TERMS_KEY
 
@@ -28,11 +29,11 @@ class MapCompletion(Transform):
     def flags(self, td: StepArrays) -> tuple[np.ndarray, np.ndarray]:
         """``success`` and ``crash`` of the state ``td``, bool ``(n, 1)``."""
         success = td.numpy(COMPLETENESS) >= np.float32(self.threshold)
-        crash = td.numpy("scan").min(axis=-1, keepdims=True) <= np.float32(self.l_min + 1e-6)
+        crash = td.scan_min()[:, None] <= np.float32(self.l_min + 1e-6)
         return success, crash
 
     def _flags(self, td: TensorDictBase) -> torch.Tensor:
-        n = max(int(np.prod(td.batch_size)), 1)
+        n = batch_n(td.batch_size)
         success, crash = (
             as_tensor(f, td.batch_size, td.device) for f in self.flags(StepArrays(td, n))
         )
@@ -136,7 +137,7 @@ class EpisodeMetrics(Transform):
         return as_tensor(out, b, device)
 
     def _write(self, td: TensorDictBase) -> TensorDictBase:
-        n = max(int(np.prod(td.batch_size)), 1)
+        n = batch_n(td.batch_size)
         state = StepArrays(td, n)
         totals = self.totals(
             td.batch_size, state.numpy(COMPLETENESS), state.numpy("success"), td.device
@@ -146,7 +147,7 @@ class EpisodeMetrics(Transform):
 
     def restart(self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase) -> None:
         """Zero the totals of the robots being reset (all of them without ``_reset``)."""
-        n = max(int(np.prod(tensordict_reset.batch_size)), 1)
+        n = batch_n(tensordict_reset.batch_size)
         if self._totals is None or len(self._totals) != n:
             self._totals = np.zeros((n, 5 + len(self.term_names)))
         idx = np.arange(n)
@@ -161,28 +162,27 @@ class EpisodeMetrics(Transform):
         """Add one step (its ``reward``, ``crash``, motion, pose error and term shares);
         ``paid`` is the reward's :meth:`~mapexplore.rewards.Reward.pay` block, when the caller
         has it (otherwise ``reward`` and ``reward_terms`` are read from ``nxt``)."""
-        t = self._totals
         if paid is None:
             cols = [nxt.numpy("reward")[:, 0]]
             cols += [nxt.numpy((TERMS_KEY, name))[:, 0] for name in self.term_names]
-            paid = np.stack(cols, axis=1)
-        t[:, 0] += paid[:, 0]
-        t[:, 1] += nxt.numpy("crash")[:, 0]
-        true_now = nxt.numpy("true_pose")
-        moved = true_now[:, :2] - prev.numpy("true_pose")[:, :2]
-        t[:, 2] += np.hypot(moved[:, 0], moved[:, 1])
-        t[:, 3] += 1.0
-        err = nxt.numpy(SLAM_POSE)[:, :2] - true_now[:, :2]
-        t[:, 4] += np.hypot(err[:, 0], err[:, 1])
-        t[:, 5:] += paid[:, 1:]
-        np.minimum(self._n_eff, nxt.numpy(N_EFF)[:, 0], out=self._n_eff)
+            paid = np.stack(cols, axis=1).astype(np.float32)
+        add_step(
+            self._totals,
+            self._n_eff,
+            paid,
+            nxt.numpy("crash"),
+            prev.numpy("true_pose"),
+            nxt.numpy("true_pose"),
+            nxt.numpy(SLAM_POSE),
+            nxt.numpy(N_EFF),
+        )
 
     def _reset(self, tensordict, tensordict_reset):
         self.restart(tensordict, tensordict_reset)
         return self._write(tensordict_reset)
 
     def _step(self, tensordict, next_tensordict):
-        n = max(int(np.prod(next_tensordict.batch_size)), 1)
+        n = batch_n(next_tensordict.batch_size)
         self.add(StepArrays(tensordict, n), StepArrays(next_tensordict, n))
         return self._write(next_tensordict)
 

@@ -16,7 +16,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-from mapexplore.envs.arrays import StepArrays, as_tensor
+from mapexplore.envs.arrays import StepArrays, as_tensor, batch_n
 from mapexplore.envs.transforms import COMPLETENESS, SLAM_POSE
 from mapexplore.floorplan.model import FloorPlan
 
@@ -46,7 +46,7 @@ class _Feature(Transform):
         raise NotImplementedError
 
     def _write(self, td: TensorDictBase, prev: TensorDictBase | None) -> TensorDictBase:
-        n = max(int(np.prod(td.batch_size)), 1)
+        n = batch_n(td.batch_size)
         state = StepArrays(td, n)
         value = self.compute(state, None if prev is None else StepArrays(prev, n))
         td.set(self.out_key, as_tensor(value, td.batch_size, td.device))
@@ -207,7 +207,7 @@ class Features(Transform):
         return out
 
     def _write(self, td: TensorDictBase, prev: TensorDictBase | None) -> TensorDictBase:
-        n = max(int(np.prod(td.batch_size)), 1)
+        n = batch_n(td.batch_size)
         before = None if prev is None else StepArrays(prev, n)
         for key, value in self.values(StepArrays(td, n), before).items():
             td.set(key, as_tensor(value, td.batch_size, td.device))

@@ -21,7 +21,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite
 from torchrl.envs.transforms import Transform
 
-from mapexplore.envs.arrays import StepArrays, as_tensor
+from mapexplore.envs.arrays import StepArrays, as_tensor, batch_n, write
 from mapexplore.envs.episode import EpisodeMetrics, MapCompletion
 from mapexplore.envs.features import Features
 from mapexplore.envs.transforms import COMPLETENESS
@@ -76,7 +76,7 @@ class EpisodeStep(Transform):
     # ------------------------------------------------------------------ reset and step
     def _reset(self, tensordict, tensordict_reset):
         b, dev = tensordict_reset.batch_size, tensordict_reset.device
-        n = max(int(np.prod(b)), 1)
+        n = batch_n(b)
         state = StepArrays(tensordict_reset, n)
         reset = None if tensordict is None else tensordict.get("_reset", None)
         count = None if tensordict is None else tensordict.get(STEP_COUNT, None)
@@ -87,7 +87,7 @@ class EpisodeStep(Transform):
             count = np.where(reset, 0, count.cpu().numpy().reshape(n, 1))
         state.put(STEP_COUNT, count)
         truncated = count >= self.max_steps
-        if "truncated" in tensordict_reset.keys():
+        if state.has("truncated"):
             truncated = truncated | state.numpy("truncated")
         success, crash = self.rules.flags(state)
         out = {STEP_COUNT: count, "truncated": truncated, "done": truncated}
@@ -98,18 +98,18 @@ class EpisodeStep(Transform):
         values = {k: as_tensor(v, b, dev) for k, v in out.items()}
         values[TERMS_KEY] = self.reward.zero_shares(b, dev)
         values["episode"] = self.metrics.totals(b, state.numpy(COMPLETENESS), success, dev)
-        return tensordict_reset.update(values)
+        return write(tensordict_reset, values)
 
     def _step(self, tensordict, next_tensordict):
         clock = self.profile is not None
         t0 = time.perf_counter() if clock else 0.0
         b, dev = next_tensordict.batch_size, next_tensordict.device
-        n = max(int(np.prod(b)), 1)
+        n = batch_n(b)
         prev, nxt = StepArrays(tensordict, n), StepArrays(next_tensordict, n)
         count = prev.numpy(STEP_COUNT) + 1
         nxt.put(STEP_COUNT, count)
         truncated = count >= self.max_steps
-        if "truncated" in next_tensordict.keys():
+        if nxt.has("truncated"):
             truncated = truncated | nxt.numpy("truncated")
         success, crash = self.rules.flags(nxt)
         nxt.put("success", success)
@@ -128,7 +128,7 @@ class EpisodeStep(Transform):
         values = {k: as_tensor(v, b, dev) for k, v in out.items()}
         values["reward"], values[TERMS_KEY] = self.reward.columns(block, b, dev)
         values["episode"] = self.metrics.totals(b, nxt.numpy(COMPLETENESS), success, dev)
-        next_tensordict.update(values)
+        write(next_tensordict, values)
         if clock:
             t5 = time.perf_counter()
             for stage, dt in zip(

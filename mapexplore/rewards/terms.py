@@ -25,6 +25,19 @@ def _get(td: TensorDictBase | StepArrays, key: str, n: int) -> np.ndarray:
     return td.get(key).detach().cpu().numpy().reshape(n, -1).astype(np.float64)
 
 
+def _once(td: TensorDictBase | StepArrays, owner, compute) -> np.ndarray:
+    """``compute()``, once per step side and term when ``td`` is a :class:`StepArrays`."""
+    return td.once(owner, compute) if isinstance(td, StepArrays) else compute()
+
+
+def _scan_min(td: TensorDictBase | StepArrays, n: int) -> np.ndarray:
+    """The nearest range of each robot's scan as float64 ``(n,)`` (the minimum of the
+    float32 ranges, taken once per step for every term, then widened exactly)."""
+    if isinstance(td, StepArrays):
+        return td.scan_min().astype(np.float64)
+    return _get(td, SCAN, n).min(axis=1)
+
+
 class RewardTerm:
     """Base class: ``kind`` is ``"terminal"`` (fires on an event) or ``"dense"``; ``weight``
     multiplies what the term pays (every constructor takes it, default 1)."""
@@ -58,7 +71,7 @@ class MapCompleted(RewardTerm):
         self.value, self.threshold = float(value), float(threshold)
 
     def fired(self, nxt: TensorDictBase, n: int) -> np.ndarray:
-        return _get(nxt, COMPLETENESS, n)[:, 0] >= self.threshold
+        return _once(nxt, self, lambda: _get(nxt, COMPLETENESS, n)[:, 0] >= self.threshold)
 
     def __call__(self, prev, nxt, n):
         return np.where(self.fired(nxt, n), self.value, 0.0)
@@ -84,7 +97,7 @@ class Crashed(RewardTerm):
         self.value, self.l_min = float(value), float(l_min)
 
     def fired(self, nxt: TensorDictBase, n: int) -> np.ndarray:
-        return _get(nxt, SCAN, n).min(axis=1) <= self.l_min + 1e-6
+        return _once(nxt, self, lambda: _scan_min(nxt, n) <= self.l_min + 1e-6)
 
     def __call__(self, prev, nxt, n):
         return np.where(self.fired(nxt, n), self.value, 0.0)
@@ -196,13 +209,16 @@ class Curiosity(RewardTerm):
         self.k, self.alpha, self.wall_margin = float(k), float(alpha), float(wall_margin)
         self.adaptive_k = adaptive_k
         self.memory: list[list[tuple[float, float]]] = []
+        self._last = np.zeros((0, 2))  # each robot's latest position in M
 
     def reset(self, idx, td, n):
         if len(self.memory) != n:
             self.memory = [[] for _ in range(n)]
+            self._last = np.zeros((n, 2))
         pose = _get(td, SLAM_POSE, n)
         for i in idx:
             self.memory[i] = [(float(pose[i, 0]), float(pose[i, 1]))]
+            self._last[i] = self.memory[i][0]
 
     def novelty_distance(self, scan: np.ndarray) -> np.ndarray:
         if self.adaptive_k is None:
@@ -212,18 +228,24 @@ class Curiosity(RewardTerm):
     def __call__(self, prev, nxt, n):
         if len(self.memory) != n:
             raise RuntimeError("Curiosity.reset must run before the first step")
-        pose, scan = _get(nxt, SLAM_POSE, n), _get(nxt, SCAN, n)
-        ks = self.novelty_distance(scan)
-        near_wall = scan.min(axis=1) < self.wall_margin
+        pose = _get(nxt, SLAM_POSE, n)
+        if self.adaptive_k is None:
+            ks = np.full(n, self.k)
+        else:
+            ks = self.novelty_distance(_get(nxt, SCAN, n))
+        near_wall = _scan_min(nxt, n) < self.wall_margin
+        # A robot within k of the position it last added is not novel (the nearest one in M
+        # is no farther), which settles most steps at once. The margin covers numpy's hypot
+        # and math.hypot differing in the last bit: only the loop below decides novelty.
+        last = np.hypot(pose[:, 0] - self._last[:, 0], pose[:, 1] - self._last[:, 1])
         out = np.zeros(n)
-        for i in range(n):
-            if near_wall[i]:
-                continue
+        for i in np.flatnonzero(~near_wall & (last > ks - 1e-9)):
             x, y = pose[i, 0], pose[i, 1]
             mem = self.memory[i]
             d = [math.hypot(x - px, y - py) for px, py in mem]
             if min(d) > ks[i]:
                 mem.append((x, y))
+                self._last[i] = (x, y)
                 out[i] = self.alpha * sum(d) / len(mem)  # the new point adds a 0 distance
         return out
 

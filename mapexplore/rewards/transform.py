@@ -10,7 +10,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-from mapexplore.envs.arrays import as_tensor
+from mapexplore.envs.arrays import as_tensor, batch_n
+from mapexplore.envs.kernels import compose_reward
 from mapexplore.rewards.terms import TERMS, RewardTerm
 
 TERMS_KEY = "reward_terms"
@@ -38,7 +39,9 @@ class Reward(Transform):
     def __init__(self, terms: Mapping[str, RewardTerm], exclusive: bool = True) -> None:
         super().__init__(in_keys=[], out_keys=["reward"])
         self.terms = {name: self._build(name, term) for name, term in dict(terms).items()}
-        self.exclusive = exclusive
+        self.exclusive = bool(exclusive)
+        self._list = list(self.terms.values())
+        self._terminal = np.array([t.kind == "terminal" for t in self._list], dtype=bool)
 
     @staticmethod
     def _build(name: str, term: object) -> RewardTerm:
@@ -60,7 +63,7 @@ class Reward(Transform):
         raise ValueError(f"reward.terms.{name} is not a reward term (got {term!r})")
 
     def _n(self, td: TensorDictBase) -> int:
-        return max(int(np.prod(td.batch_size)), 1)
+        return batch_n(td.batch_size)
 
     def start(self, idx: np.ndarray, tensordict_reset: TensorDictBase, n: int) -> None:
         """Start new episodes for robots ``idx`` in every term."""
@@ -69,41 +72,28 @@ class Reward(Transform):
 
     def zero_shares(self, b, device=None) -> TensorDict:
         """Every term's share at a reset: 0."""
-        return TensorDict(
-            {k: torch.zeros((*b, 1)) for k in self.terms}, batch_size=b, device=device
-        )
+        return _shares({k: torch.zeros((*b, 1)) for k in self.terms}, b, device)
 
     def pay(self, prev, nxt, n: int) -> np.ndarray:
         """What a step pays: a float32 block ``(n, 1 + terms)``, the total then each term's
         share in declaration order. ``prev`` and ``nxt`` are the step's tensordicts or their
         :class:`~mapexplore.envs.arrays.StepArrays`."""
-        paid = {k: term.weight * term(prev, nxt, n) for k, term in self.terms.items()}
-        if self.exclusive:
-            terminal = [k for k, t in self.terms.items() if t.kind == "terminal"]
-            # priority in declaration order: map completed before crashed
-            taken = np.zeros(n, dtype=bool)
-            for k in terminal:
-                fired = self.terms[k].fired(nxt, n) & ~taken
-                paid[k] = np.where(fired, paid[k], 0.0)
-                taken |= fired
-            for k, t in self.terms.items():
-                if t.kind == "dense":
-                    paid[k] = np.where(taken, 0.0, paid[k])
-        total = sum(paid.values()) if paid else np.zeros(n)
-        block = np.empty((n, 1 + len(paid)), np.float32)
-        block[:, 0] = total
-        for j, v in enumerate(paid.values()):
-            block[:, 1 + j] = v
+        terms = self._list
+        values = np.empty((n, len(terms)))
+        fired = np.zeros((n, len(terms)), dtype=bool)
+        for j, term in enumerate(terms):
+            values[:, j] = term.weight * term(prev, nxt, n)
+            if self.exclusive and term.kind == "terminal":
+                fired[:, j] = term.fired(nxt, n)
+        block = np.empty((n, 1 + len(terms)), np.float32)
+        compose_reward(values, fired, self._terminal, self.exclusive, block)
         return block
 
     def columns(self, block: np.ndarray, b, device=None) -> tuple[torch.Tensor, TensorDict]:
         """``reward`` and the ``reward_terms`` tensordict of a :meth:`pay` block, as
         ``(*b, 1)`` tensors sharing the block's memory."""
         cols = [as_tensor(block[:, j : j + 1], b, device) for j in range(block.shape[1])]
-        shares = TensorDict(
-            dict(zip(self.terms, cols[1:], strict=True)), batch_size=b, device=device
-        )
-        return cols[0], shares
+        return cols[0], _shares(dict(zip(self.terms, cols[1:], strict=True)), b, device)
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
@@ -137,3 +127,10 @@ class Reward(Transform):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         raise RuntimeError("Reward is stateful and only runs inside an environment")
+
+
+def _shares(columns: dict[str, torch.Tensor], b, device) -> TensorDict:
+    """The ``reward_terms`` tensordict of ``(*b, 1)`` columns built here (shaped and placed
+    already, so built without the constructor's per-key checks, which cost microseconds at
+    every step)."""
+    return TensorDict._new_unsafe(columns, batch_size=torch.Size(b), device=device)
