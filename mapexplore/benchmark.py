@@ -12,7 +12,8 @@ robot), ``robot_steps_per_s_16`` (a natively batched env of 16),
 ``us_per_robot_step`` for physics, lidar and mapping measured on their own. The env training
 steps — the full ``make_env`` with the default curiosity reward and features — gives
 ``train_env_steps_per_s_1``, ``train_env_robot_steps_per_s_16`` and ``_64``, their ratios to
-the simulator with mapping (``train_env_ratio_*``, taken within the run) and
+the simulator with mapping (``train_env_ratio_*``, timed in back-to-back pairs within the run:
+:func:`paired_ratio`) and
 ``us_per_env_step_transforms_*``: the microseconds each transform adds to an env step, and
 ``us_per_env_step_stages_*``: the stages of the training env's one pass after mapping
 (episode rules, features, reward, metrics, write) and the TorchRL bookkeeping left over
@@ -67,6 +68,30 @@ def steps_per_second(env, steps: int, warmup: int = 50, seed: int = 0) -> float:
         td["action"] = actions[k]
         _, td = env.step_and_maybe_reset(td)
     return steps / (time.perf_counter() - t0)
+
+
+class Stepper:
+    """An env driven on with random actions, one timed window at a time: each window goes on
+    from where the last stopped, so that windows together cover whole episodes (and their
+    resets) as one long run does."""
+
+    def __init__(self, env, scale: int = 1, seed: int = 0, warmup: int = 20) -> None:
+        self.env, self.scale = env, scale
+        self.actions = _random_actions(env, 4096, seed)
+        self.k = 0
+        self.td = env.reset()
+        self.rate(warmup)
+
+    def rate(self, steps: int) -> float:
+        """Robot-steps per second (env steps times ``scale``) over the next ``steps``."""
+        env, actions, td = self.env, self.actions, self.td
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            td["action"] = actions[self.k % len(actions)]
+            self.k += 1
+            _, td = env.step_and_maybe_reset(td)
+        self.td = td
+        return self.scale * steps / (time.perf_counter() - t0)
 
 
 def component_times(plan_name: str = "apartment", reps: int = 300) -> dict[str, float]:
@@ -129,21 +154,36 @@ MIXED_PLANS = [f"gen:rooms/test/{i}" for i in range(16)]
 def mixed_plan_figures(steps: int, repeat: int) -> dict:
     """``mixed_plans_robot_steps_per_s_{16,64}``: a training env whose robots each draw their
     own plan from :data:`MIXED_PLANS`, and ``mixed_plans_ratio_*``: that rate over the rate
-    of the same batch in one plan, over the same plans (the harmonic mean of the 16 one-plan
-    rates: the rate of spending equal time on each), taken within the run."""
+    of the same batch in one plan, over the same plans, each round pairing the mixed batch
+    with the next plan's (:func:`paired_ratio`); ``one_plan_robot_steps_per_s_*`` is the
+    harmonic mean of the 16 one-plan rates (the rate of spending equal time on each)."""
 
     def rate(env, n: int) -> tuple[float, float]:
         return _best(lambda: n * steps_per_second(env, max(steps // n, 10)), repeat)
 
     out = {}
     for n in (16, 64):
-        best, median = rate(training_env(MIXED_PLANS, n), n)
+        mixed = training_env(MIXED_PLANS, n)
+        best, median = rate(mixed, n)
         out[f"mixed_plans_robot_steps_per_s_{n}"] = best
         out[f"mixed_plans_robot_steps_per_s_{n}_median"] = median
-        rates = [rate(training_env(p, n), n)[0] for p in MIXED_PLANS]
+        singles = [training_env(p, n) for p in MIXED_PLANS]
+        rates = [rate(env, n)[0] for env in singles]
         one = len(rates) / sum(1.0 / r for r in rates)
         out[f"one_plan_robot_steps_per_s_{n}"] = round(one, 1)
-        out[f"mixed_plans_ratio_{n}"] = round(best / one, 3)
+        # paired: each round times the mixed batch against the next of the one-plan batches
+        window = max(steps // (8 * n), 5)
+        mixed_run, single_runs = Stepper(mixed, n), [Stepper(e, n) for e in singles]
+        turns = [0]
+
+        def next_single(w=window, runs=single_runs, turns=turns) -> float:
+            turns[0] += 1
+            return runs[turns[0] % len(runs)].rate(w)
+
+        paired = paired_ratio(
+            lambda w=window, run=mixed_run: run.rate(w), next_single, rounds=2 * len(singles)
+        )
+        _put_ratio(out, f"mixed_plans_ratio_{n}", paired)
     return out
 
 
@@ -210,6 +250,38 @@ def generator_times(count: int = 50) -> dict[str, float]:
 def _best(measure, repeat: int) -> tuple[float, float]:
     runs = sorted(measure() for _ in range(max(repeat, 1)))
     return round(runs[-1], 1), round(runs[len(runs) // 2], 1)
+
+
+def paired_ratio(top, bottom, rounds: int = 15) -> dict[str, float]:
+    """The ratio ``top() / bottom()`` of two rates, measured in pairs back to back.
+
+    Each round times ``top`` and ``bottom`` one right after the other (in alternating order),
+    in windows of a fraction of a second, and gives one ratio; the figure is the median of
+    the rounds' ratios, with their quartiles. This machine's speed moves by up to 2x from
+    minute to minute; a pair shares its minute, so the drift cancels in each ratio, where
+    rates timed minutes apart (best of three each) gave ratios that moved by more than the
+    effects they measure.
+
+    Args:
+        top, bottom: Callables returning a rate (each times one short window).
+        rounds: Pairs timed.
+    """
+    ratios = []
+    for r in range(rounds):
+        if r % 2 == 0:
+            a = top()
+            b = bottom()
+        else:
+            b = bottom()
+            a = top()
+        ratios.append(a / b)
+    q1, med, q3 = np.percentile(ratios, [25, 50, 75])
+    return {"ratio": round(float(med), 3), "q1": round(float(q1), 3), "q3": round(float(q3), 3)}
+
+
+def _put_ratio(result: dict, key: str, paired: dict[str, float]) -> None:
+    result[key] = paired["ratio"]
+    result[f"{key}_quartiles"] = [paired["q1"], paired["q3"]]
 
 
 def collector_figures(frames: int = 4000, workers: tuple[int, ...] = (1, 2)) -> dict:
@@ -385,17 +457,22 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     for key, measure in figures.items():
         result[key], result[f"{key}_median"] = _best(measure, repeat)
     serial.close()
-    # the targets are ratios within this one run, so that the machine's drift cancels
-    result["train_env_ratio_1"] = round(
-        result["train_env_steps_per_s_1"] / result["steps_per_s_1"], 3
-    )
-    for n in (16, 64):
-        result[f"train_env_ratio_{n}"] = round(
-            result[f"train_env_robot_steps_per_s_{n}"] / result[f"robot_steps_per_s_{n}"], 3
-        )
-    result["robot_steps_ratio_64_to_16"] = round(
-        result["robot_steps_per_s_64"] / result["robot_steps_per_s_16"], 3
-    )
+    # The targets are ratios, each timed in back-to-back pairs within this run, so that the
+    # machine's drift cancels (paired_ratio).
+    w1, w16, w64 = max(steps // 8, 50), max(steps // 128, 10), max(steps // 512, 5)
+    s1, t1 = Stepper(single), Stepper(train1)
+    s16, t16 = Stepper(batched, 16), Stepper(train16, 16)
+    s64, t64 = Stepper(batched64, 64), Stepper(train64, 64)
+    _put_ratio(result, "train_env_ratio_1", paired_ratio(lambda: t1.rate(w1), lambda: s1.rate(w1)))
+    _put_ratio(result, "train_env_ratio_16", paired_ratio(
+        lambda: t16.rate(w16), lambda: s16.rate(w16)
+    ))  # fmt: skip
+    _put_ratio(result, "train_env_ratio_64", paired_ratio(
+        lambda: t64.rate(w64), lambda: s64.rate(w64)
+    ))  # fmt: skip
+    _put_ratio(result, "robot_steps_ratio_64_to_16", paired_ratio(
+        lambda: s64.rate(w64), lambda: s16.rate(w16)
+    ))  # fmt: skip
     result["us_per_env_step_transforms_1"] = transform_times(train1)
     result["us_per_env_step_transforms_16"] = transform_times(train16, max(steps // 16, 20))
     result["us_per_env_step_stages_1"] = stage_times(train1, single)

@@ -107,6 +107,15 @@ def test_main_job_bad_key_is_a_clear_error(tmp_path):
     assert "bad value in env.lidar" in proc.stderr + proc.stdout
 
 
+def test_paired_ratio_cancels_drift_between_pairs():
+    from mapexplore.benchmark import paired_ratio
+
+    # the machine's speed halves every other pair; each pair shares its speed
+    speed = iter([1.0, 1.0, 0.5, 0.5] * 10)
+    got = paired_ratio(lambda: 3.0 * next(speed), lambda: 2.0 * next(speed), rounds=20)
+    assert got == {"ratio": 1.5, "q1": 1.5, "q3": 1.5}
+
+
 def test_benchmark_prints_json_line():
     proc = subprocess.run(
         [sys.executable, "-m", "mapexplore.benchmark", "--steps", "60", "--repeat", "1"],
@@ -126,6 +135,9 @@ def test_benchmark_prints_json_line():
     assert result["generate_ms_per_plan_rooms"] > 0 and result["generate_ms_per_plan_dungeon"] > 0
     # the training env is the simulator with mapping plus transforms: slower, never faster
     assert 0 < result["train_env_ratio_1"] < 1.5 and 0 < result["train_env_ratio_16"] < 1.5
+    for key in ("train_env_ratio_1", "train_env_ratio_16", "mixed_plans_ratio_16"):
+        q1, q3 = result[f"{key}_quartiles"]
+        assert q1 <= result[key] <= q3, key
     assert {"MappingTransform", "EpisodeStep"} == set(result["us_per_env_step_transforms_1"])
     stages = {"episode_rules", "features", "reward", "metrics", "write", "torchrl_bookkeeping"}
     assert set(result["us_per_env_step_stages_16"]) == stages
