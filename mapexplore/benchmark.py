@@ -172,7 +172,7 @@ def mixed_plan_figures(steps: int, repeat: int) -> dict:
         one = len(rates) / sum(1.0 / r for r in rates)
         out[f"one_plan_robot_steps_per_s_{n}"] = round(one, 1)
         # paired: each round times the mixed batch against the next of the one-plan batches
-        window = max(steps // (8 * n), 5)
+        window = max(steps // (2 * n), 5)
         mixed_run, single_runs = Stepper(mixed, n), [Stepper(e, n) for e in singles]
         turns = [0]
 
@@ -459,7 +459,9 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     serial.close()
     # The targets are ratios, each timed in back-to-back pairs within this run, so that the
     # machine's drift cancels (paired_ratio).
-    w1, w16, w64 = max(steps // 8, 50), max(steps // 128, 10), max(steps // 512, 5)
+    # windows of about a quarter of a second: long against switching envs' caches, short
+    # against the drift
+    w1, w16, w64 = max(steps // 6, 50), max(steps // 20, 10), max(steps // 75, 5)
     s1, t1 = Stepper(single), Stepper(train1)
     s16, t16 = Stepper(batched, 16), Stepper(train16, 16)
     s64, t64 = Stepper(batched64, 64), Stepper(train64, 64)
