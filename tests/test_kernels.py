@@ -126,3 +126,29 @@ def test_curiosity_shortcut_decides_as_the_full_search():
             novel += want > 0
     assert cur.memory == memory
     assert novel > 30  # the walks found new places often enough for the test to mean something
+
+
+@pytest.mark.parametrize("parts", [None, ["pose", "lidar"], ["steps_remaining", "prev_action"]])
+def test_observation_in_one_call_equals_the_parts_one_by_one(parts):
+    from conftest import ROOT
+    from hydra import compose, initialize_config_dir
+
+    from mapexplore.envs.arrays import StepArrays
+    from mapexplore.envs.factory import find_transform, make_env
+    from mapexplore.envs.step import EpisodeStep
+
+    overrides = ["env.floorplan=maze"] + ([f"features.parts=[{','.join(parts)}]"] if parts else [])
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=overrides)
+    env = make_env(cfg, num_envs=3, seed=0)
+    features = find_transform(env, EpisodeStep).features
+    assert features._at is not None  # every part of these has a compiled form
+    td = env.reset()
+    for _ in range(30):
+        td = env.rand_step(td)
+        prev, nxt = StepArrays(td, 3), StepArrays(td["next"], 3)
+        want = features.values(nxt, prev)["observation"]
+        got = features.step_values(nxt, prev)["observation"]
+        np.testing.assert_array_equal(got, want)
+        assert np.abs(want).max() > 0
+        td = td["next"].clone()

@@ -17,6 +17,7 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from mapexplore.envs.arrays import StepArrays, as_tensor, batch_n
+from mapexplore.envs.kernels import observe
 from mapexplore.envs.transforms import COMPLETENESS, SLAM_POSE
 from mapexplore.floorplan.model import FloorPlan
 
@@ -80,12 +81,16 @@ class LidarDownsample(_Feature):
         self.size = num_beams
         self._idx: np.ndarray | None = None
 
+    def beams(self, width: int) -> np.ndarray:
+        """The indices of the kept beams in a scan of ``width`` ranges."""
+        if self._idx is None or self._width != width:
+            self._width = width
+            self._idx = np.linspace(0, width, self.num_beams + 1)[:-1].astype(np.int64)
+        return self._idx
+
     def compute(self, td, prev):
         scan = td.numpy(self.in_key)
-        if self._idx is None or self._width != scan.shape[-1]:
-            self._width = scan.shape[-1]
-            self._idx = np.linspace(0, self._width, self.num_beams + 1)[:-1].astype(np.int64)
-        return scan[:, self._idx] / np.float32(self.max_range)
+        return scan[:, self.beams(scan.shape[-1])] / np.float32(self.max_range)
 
 
 class PoseFeature(_Feature):
@@ -185,6 +190,57 @@ class Features(Transform):
             key=lambda i: (getattr(self.parts[i], "trailing", False), self.parts[i].out_key),
         )
         self.size = sum(p.size for p in self.parts)
+        self._at = self._columns()
+        self._by_type = {type(p): p for p in self.parts}
+
+    def _columns(self) -> dict[type, int] | None:
+        """Each built-in part's first column, for the compiled path; ``None`` when a part has
+        no compiled form (the map crop, a part of one's own)."""
+        at, j = {}, 0
+        for i in self._order:
+            part = self.parts[i]
+            if type(part) not in _COMPILED or type(part) in at:
+                return None
+            at[type(part)] = j
+            j += part.size
+        return at
+
+    def step_values(self, td: StepArrays, prev: StepArrays) -> dict[str, np.ndarray]:
+        """:meth:`values` of a step (not a reset), in one compiled call when every part has
+        a compiled form (:func:`~mapexplore.envs.kernels.observe`; the same float32
+        arithmetic), else part by part."""
+        at = self._at
+        if at is None:
+            return self.values(td, prev)
+        parts = self._by_type
+        f32, no = np.zeros((1, 3), np.float32), -1
+        lidar, pose = parts.get(LidarDownsample), parts.get(PoseFeature)
+        act, left = parts.get(PreviousAction), parts.get(CompletenessRemaining)
+        steps = parts.get(StepsRemaining)
+        scan = td.numpy(lidar.in_key) if lidar else f32
+        out = np.empty((td.n, self.size), np.float32)
+        observe(
+            out,
+            scan,
+            lidar.beams(scan.shape[-1]) if lidar else np.zeros(0, np.int64),
+            np.float32(lidar.max_range if lidar else 1.0),
+            at.get(LidarDownsample, no),
+            td.numpy(SLAM_POSE) if pose else f32,
+            pose.centre if pose else f32[0],
+            pose.half if pose else f32[0],
+            at.get(PoseFeature, no),
+            prev.numpy("action") if act else f32,
+            act.low if act else f32[0],
+            act.high if act else f32[0],
+            at.get(PreviousAction, no),
+            td.numpy(COMPLETENESS) if left else f32,
+            np.float32(left.threshold if left else 0.0),
+            at.get(CompletenessRemaining, no),
+            td.numpy("step_count") if steps else np.zeros((1, 1), np.int64),
+            np.float32(steps.max_steps if steps else 1),
+            at.get(StepsRemaining, no),
+        )
+        return {self.out_key: out}
 
     def values(self, td: StepArrays, prev: StepArrays | None) -> dict[str, np.ndarray]:
         """The parts' concatenation, float32 ``(n, size)``, under ``out_key``."""
@@ -223,3 +279,7 @@ class Features(Transform):
         b = observation_spec.shape
         observation_spec[self.out_key] = Unbounded((*b, self.size), dtype=torch.float32)
         return observation_spec
+
+
+#: The parts :func:`~mapexplore.envs.kernels.observe` computes.
+_COMPILED = (LidarDownsample, PoseFeature, PreviousAction, CompletenessRemaining, StepsRemaining)

@@ -71,3 +71,47 @@ def add_step(
             totals[i, 5 + j] += paid[i, 1 + j]
         if n_eff[i, 0] < n_eff_min[i]:
             n_eff_min[i] = n_eff[i, 0]
+
+
+@numba.njit(cache=True, nogil=True)
+def observe(
+    obs: np.ndarray,
+    scan: np.ndarray,
+    beams: np.ndarray,
+    max_range: np.float32,
+    lidar_at: int,
+    pose: np.ndarray,
+    centre: np.ndarray,
+    half: np.ndarray,
+    pose_at: int,
+    action: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+    action_at: int,
+    completeness: np.ndarray,
+    threshold: np.float32,
+    left_at: int,
+    count: np.ndarray,
+    max_steps: np.float32,
+    steps_at: int,
+) -> None:
+    """The thesis's state (eq. 4.10) into ``obs`` ``(n, size)`` float32: each part at its
+    column (``*_at``; -1 leaves it out), with the arithmetic of its class in
+    :mod:`mapexplore.envs.features` in float32: the kept beams over the range, the pose
+    about the plan's centre over its half extent, the previous action scaled to [-1, 1] by
+    its bounds, ``C - c_t`` and ``(T - t) / T``."""
+    two, one = np.float32(2.0), np.float32(1.0)
+    for i in range(obs.shape[0]):
+        if lidar_at >= 0:
+            for j in range(beams.shape[0]):
+                obs[i, lidar_at + j] = scan[i, beams[j]] / max_range
+        if pose_at >= 0:
+            for j in range(3):
+                obs[i, pose_at + j] = (pose[i, j] - centre[j]) / half[j]
+        if action_at >= 0:
+            for j in range(2):
+                obs[i, action_at + j] = two * (action[i, j] - low[j]) / (high[j] - low[j]) - one
+        if left_at >= 0:
+            obs[i, left_at] = threshold - completeness[i, 0]
+        if steps_at >= 0:
+            obs[i, steps_at] = (max_steps - np.float32(count[i, 0])) / max_steps

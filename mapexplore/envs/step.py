@@ -119,7 +119,7 @@ class EpisodeStep(Transform):
         out = {STEP_COUNT: count, "truncated": truncated, "terminated": terminated, "done": done}
         out["success"], out["crash"] = success, crash
         t1 = time.perf_counter() if clock else 0.0
-        out.update(self.features.values(nxt, prev))
+        out.update(self.features.step_values(nxt, prev))
         t2 = time.perf_counter() if clock else 0.0
         block = self.reward.pay(prev, nxt, n)
         t3 = time.perf_counter() if clock else 0.0
