@@ -10,9 +10,9 @@ from hydra import compose, initialize_config_dir
 from torchrl.envs import StepCounter
 from torchrl.envs.utils import check_env_specs
 
-from mapexplore.envs.factory import find_transform, make_env
+from mapexplore.envs.factory import find_transform, make_env, reward_terms
 from mapexplore.envs.step import EpisodeStep
-from mapexplore.rewards import Reward
+from mapexplore.rewards import Reward, term_share
 
 
 def _cfg(reward: str, threshold: float):
@@ -70,7 +70,8 @@ def test_fused_pass_equals_the_transforms_one_after_another(reward, threshold, n
     # the rollout covered what it is meant to: episodes ended, by success or by the limit
     assert a["next", "done"].sum() >= 2
     if threshold < 0.3:
-        assert a["next", "success"].any() and a["next", "reward_terms", "map_completed"].any()
+        completed = term_share(a["next", "reward_terms"], "map_completed", reward_terms(fused))
+        assert a["next", "success"].any() and completed.any()
     else:
         assert a["next", "truncated"].any() and a["next", "crash"].any()
 

@@ -19,9 +19,15 @@ from mapexplore.rewards import (
     InformationGain,
     Reward,
     TimePenalty,
+    term_share,
 )
 
 REWARDS = ["baseline", "oracle", "infogain", "curiosity"]
+
+
+def _share(rows, env, name: str) -> torch.Tensor:
+    """Term ``name``'s share of each step of ``rows``."""
+    return term_share(rows["reward_terms"], name, reward_terms(env))
 
 
 def cfg(*overrides):
@@ -103,10 +109,10 @@ def test_oracle_and_infogain_terms_telescope():
     )
     env = make_env(c)
     first, rows = _drive(env, 60)
-    gain = rows["reward_terms", "area_gain"].sum().item()
+    gain = _share(rows, env, "area_gain").sum().item()
     total = 100 * (rows["map_completeness"][-1] - first["map_completeness"]).item()
     assert gain == pytest.approx(total, rel=1e-4)
-    info = rows["reward_terms", "information_gain"].sum().item()
+    info = _share(rows, env, "information_gain").sum().item()
     drop = 0.005 * (first["map_entropy"] - rows["map_entropy"][-1]).item()
     assert info == pytest.approx(drop, rel=1e-3)
 
@@ -116,15 +122,17 @@ def test_time_penalty_every_step():
         "reward=baseline",
         "+reward.terms.time={_target_:mapexplore.rewards.TimePenalty,value:-0.5,weight:0.1}",
     )
-    _, rows = _drive(make_env(c), 10, action=(0.0, 1.0))
-    assert torch.allclose(rows["reward_terms", "time"], torch.full((10, 1), -0.05))
+    env = make_env(c)
+    _, rows = _drive(env, 10, action=(0.0, 1.0))
+    assert torch.allclose(_share(rows, env, "time"), torch.full((10, 1), -0.05))
 
 
 def test_term_added_by_name_from_the_command_line():
     env = make_env(cfg("reward=curiosity", "+reward.terms.time_penalty.weight=0.01"))
     _, rows = _drive(env, 5, action=(0.0, 1.0))
-    assert torch.allclose(rows["reward_terms", "time_penalty"], torch.full((5, 1), -0.01))
-    assert {"curiosity", "map_completed", "crashed"} <= set(rows["reward_terms"].keys())
+    assert torch.allclose(_share(rows, env, "time_penalty"), torch.full((5, 1), -0.01))
+    assert {"curiosity", "map_completed", "crashed"} <= set(reward_terms(env))
+    assert rows["reward_terms"].shape == (5, len(reward_terms(env)))
 
 
 def test_idle_charges_standing_and_turning_on_the_spot_not_driving():
@@ -133,7 +141,7 @@ def test_idle_charges_standing_and_turning_on_the_spot_not_driving():
     for name, action in {"stand": (0.0, 0.0), "turn": (0.0, 2.84), "drive": (0.22, 0.0)}.items():
         _, rows = _drive(env, 6, action=action)
         assert not rows["crash"].any()
-        paid[name] = rows["reward_terms", "idle"][:, 0].tolist()
+        paid[name] = _share(rows, env, "idle")[:, 0].tolist()
     assert paid["stand"] == pytest.approx([-0.1] * 6)
     assert paid["turn"] == pytest.approx([-0.1] * 6)
     assert paid["drive"] == pytest.approx([0.0] * 6)
@@ -154,13 +162,14 @@ def test_bad_idle_distance_is_a_config_error_in_the_app(tmp_path):
 
 def test_terminal_bonus_fires_once_and_ends_episode():
     c = cfg("reward=oracle", "env.start=centre", "episode.completeness_threshold=0.385")
-    first, rows = _drive(make_env(c), 400)
+    env = make_env(c)
+    first, rows = _drive(env, 400)
     assert first["map_completeness"].item() < 0.385 and len(rows) < 400
-    fired = rows["reward_terms", "map_completed"] != 0
+    fired = _share(rows, env, "map_completed") != 0
     assert fired.sum() == 1 and fired[-1].all()
     assert rows["terminated"][-1].all() and rows["success"][-1].all()
     assert rows["reward"][-1].item() == pytest.approx(200.0)  # exclusive: only the bonus
-    assert rows["reward_terms", "area_gain"][-1].item() == 0.0
+    assert _share(rows, env, "area_gain")[-1].item() == 0.0
 
 
 def test_crashes_counted_per_step_not_terminal():
@@ -169,9 +178,9 @@ def test_crashes_counted_per_step_not_terminal():
     crash = rows["crash"].squeeze(-1)
     assert crash.sum() >= 20
     assert not rows["done"].any()
-    paid = rows["reward_terms", "crashed"].squeeze(-1)
+    paid = _share(rows, env, "crashed").squeeze(-1)
     assert torch.all(paid[crash] == -1.0) and torch.all(paid[~crash] == 0.0)
-    assert torch.all(rows["reward_terms", "area_gain"].squeeze(-1)[crash] == 0.0)
+    assert torch.all(_share(rows, env, "area_gain").squeeze(-1)[crash] == 0.0)
 
 
 @pytest.mark.parametrize("reward", REWARDS)
@@ -216,7 +225,7 @@ def test_episode_metrics_add_up():
     assert ep["actions"] == 30
     assert ep["reward"] == pytest.approx(rows["reward"].sum().item(), abs=1e-4)
     for term in ("area_gain", "crashed", "map_completed"):
-        paid = rows["reward_terms", term].sum().item()
+        paid = _share(rows, env, term).sum().item()
         assert ep[f"reward_{term}"] == pytest.approx(paid, abs=1e-4)
     assert ep["crash_steps"] == rows["crash"].sum().item()
     poses = torch.cat([first["true_pose"][None], rows["true_pose"]])[:, :2]

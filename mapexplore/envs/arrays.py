@@ -74,6 +74,10 @@ class StepArrays:
             self._scan_min = self.numpy("scan").min(axis=1)
         return self._scan_min
 
+    def put_scan_min(self, value: np.ndarray) -> None:
+        """Make ``value`` ``(n,)`` what :meth:`scan_min` gives (worked out with the flags)."""
+        self._scan_min = value
+
     def once(self, owner, compute):
         """``compute()``, worked out once for this side of the step per ``owner`` (a reward
         term's ``fired``, asked by the term and again by the composition)."""

@@ -163,9 +163,8 @@ class EpisodeMetrics(Transform):
         ``paid`` is the reward's :meth:`~mapexplore.rewards.Reward.pay` block, when the caller
         has it (otherwise ``reward`` and ``reward_terms`` are read from ``nxt``)."""
         if paid is None:
-            cols = [nxt.numpy("reward")[:, 0]]
-            cols += [nxt.numpy((TERMS_KEY, name))[:, 0] for name in self.term_names]
-            paid = np.stack(cols, axis=1).astype(np.float32)
+            paid = np.concatenate([nxt.numpy("reward"), nxt.numpy(TERMS_KEY)], axis=1)
+            paid = paid.astype(np.float32)
         add_step(
             self._totals,
             self._n_eff,

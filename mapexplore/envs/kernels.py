@@ -115,3 +115,74 @@ def observe(
             obs[i, left_at] = threshold - completeness[i, 0]
         if steps_at >= 0:
             obs[i, steps_at] = (max_steps - np.float32(count[i, 0])) / max_steps
+
+
+@numba.njit(cache=True, nogil=True)
+def episode_rules(
+    count_before: np.ndarray,
+    max_steps: int,
+    completeness: np.ndarray,
+    threshold: np.float32,
+    scan: np.ndarray,
+    l_min: np.float32,
+    env_terminated: np.ndarray,
+    env_done: np.ndarray,
+    env_truncated: np.ndarray,
+    count: np.ndarray,
+    truncated: np.ndarray,
+    terminated: np.ndarray,
+    done: np.ndarray,
+    success: np.ndarray,
+    crash: np.ndarray,
+    scan_min: np.ndarray,
+) -> None:
+    """One step's count and flags, ``(n, 1)`` each: the step count, ``truncated`` at
+    ``max_steps`` (or where the env truncated: ``env_truncated`` ``(n, 1)``, or ``(0, 1)``
+    when it does not), ``success`` at ``c_t >= C``, ``crash`` when the nearest range
+    (``scan_min`` ``(n,)``, written too) is within ``l_min``, ``terminated`` (the env's or
+    success) and ``done``; as :class:`~mapexplore.envs.episode.MapCompletion` and
+    :class:`~mapexplore.envs.step.EpisodeStep` compute them in numpy."""
+    own = env_truncated.shape[0] > 0
+    for i in range(count.shape[0]):
+        c = count_before[i, 0] + 1
+        count[i, 0] = c
+        cut = c >= max_steps
+        if own:
+            cut = cut or env_truncated[i, 0]
+        truncated[i, 0] = cut
+        m = scan[i, 0]
+        for j in range(1, scan.shape[1]):
+            if scan[i, j] < m:
+                m = scan[i, j]
+        scan_min[i] = m
+        crash[i, 0] = m <= l_min
+        won = completeness[i, 0] >= threshold
+        success[i, 0] = won
+        ended = env_terminated[i, 0] or won
+        terminated[i, 0] = ended
+        done[i, 0] = env_done[i, 0] or cut or ended
+
+
+@numba.njit(cache=True, nogil=True)
+def novelty_candidates(
+    pose: np.ndarray,
+    last: np.ndarray,
+    ks: np.ndarray,
+    scan_min: np.ndarray,
+    wall_margin: float,
+    idx: np.ndarray,
+) -> int:
+    """Curiosity's robots that may be novel this step, into ``idx``; returns how many.
+
+    A robot whose nearest range is below ``wall_margin`` is never novel, and one within
+    ``k`` of the position it last added (``last``) is not (the nearest position in its
+    memory is no farther). The distance is libm's hypot; the ``1e-9`` margin leaves to the
+    exact search every robot whose distance is within rounding of ``k``."""
+    m = 0
+    for i in range(pose.shape[0]):
+        if scan_min[i] < wall_margin:
+            continue
+        if np.hypot(pose[i, 0] - last[i, 0], pose[i, 1] - last[i, 1]) > ks[i] - 1e-9:
+            idx[m] = i
+            m += 1
+    return m

@@ -24,10 +24,12 @@ from torchrl.envs.transforms import Transform
 from mapexplore.envs.arrays import StepArrays, as_tensor, batch_n, write
 from mapexplore.envs.episode import EpisodeMetrics, MapCompletion
 from mapexplore.envs.features import Features
+from mapexplore.envs.kernels import episode_rules
 from mapexplore.envs.transforms import COMPLETENESS
 from mapexplore.rewards.transform import TERMS_KEY, Reward
 
 STEP_COUNT = "step_count"
+_NO_FLAGS = np.zeros((0, 1), bool)
 
 #: The stages :attr:`EpisodeStep.profile` times, in the order they run.
 #: ``write`` is the episode totals and every tensor and tensordict the step writes.
@@ -106,18 +108,8 @@ class EpisodeStep(Transform):
         b, dev = next_tensordict.batch_size, next_tensordict.device
         n = batch_n(b)
         prev, nxt = StepArrays(tensordict, n), StepArrays(next_tensordict, n)
-        count = prev.numpy(STEP_COUNT) + 1
-        nxt.put(STEP_COUNT, count)
-        truncated = count >= self.max_steps
-        if nxt.has("truncated"):
-            truncated = truncated | nxt.numpy("truncated")
-        success, crash = self.rules.flags(nxt)
-        nxt.put("success", success)
-        nxt.put("crash", crash)
-        terminated = nxt.numpy("terminated") | success
-        done = nxt.numpy("done") | truncated | terminated
-        out = {STEP_COUNT: count, "truncated": truncated, "terminated": terminated, "done": done}
-        out["success"], out["crash"] = success, crash
+        out = self._rules(prev, nxt, n)
+        success = out["success"]
         t1 = time.perf_counter() if clock else 0.0
         out.update(self.features.step_values(nxt, prev))
         t2 = time.perf_counter() if clock else 0.0
@@ -136,6 +128,39 @@ class EpisodeStep(Transform):
             ):
                 self.profile[stage] = self.profile.get(stage, 0.0) + dt
         return next_tensordict
+
+    def _rules(self, prev: StepArrays, nxt: StepArrays, n: int) -> dict[str, np.ndarray]:
+        """The step count, ``truncated``, ``terminated``, ``done``, ``success`` and ``crash``
+        of a step, ``(n, 1)`` each, in one compiled call
+        (:func:`~mapexplore.envs.kernels.episode_rules`); put in ``nxt`` for the stages
+        after, with the scan's nearest range."""
+        flags = {k: np.empty((n, 1), bool) for k in ("truncated", "terminated", "done")}
+        success, crash = np.empty((n, 1), bool), np.empty((n, 1), bool)
+        count, scan_min = np.empty((n, 1), np.int64), np.empty(n, np.float32)
+        own = nxt.numpy("truncated") if nxt.has("truncated") else _NO_FLAGS
+        episode_rules(
+            prev.numpy(STEP_COUNT),
+            self.max_steps,
+            nxt.numpy(COMPLETENESS),
+            np.float32(self.rules.threshold),
+            nxt.numpy("scan"),
+            np.float32(self.rules.l_min + 1e-6),
+            nxt.numpy("terminated"),
+            nxt.numpy("done"),
+            own,
+            count,
+            flags["truncated"],
+            flags["terminated"],
+            flags["done"],
+            success,
+            crash,
+            scan_min,
+        )
+        nxt.put(STEP_COUNT, count)
+        nxt.put("success", success)
+        nxt.put("crash", crash)
+        nxt.put_scan_min(scan_min)
+        return {STEP_COUNT: count, **flags, "success": success, "crash": crash}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         raise RuntimeError("EpisodeStep is stateful and only runs inside an environment")

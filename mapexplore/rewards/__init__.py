@@ -10,7 +10,7 @@ from mapexplore.rewards.terms import (
     RewardTerm,
     TimePenalty,
 )
-from mapexplore.rewards.transform import Reward
+from mapexplore.rewards.transform import Reward, term_share
 
 __all__ = [
     "AreaGain",
@@ -22,4 +22,5 @@ __all__ = [
     "Reward",
     "RewardTerm",
     "TimePenalty",
+    "term_share",
 ]

@@ -15,6 +15,7 @@ import numpy as np
 from tensordict import TensorDictBase
 
 from mapexplore.envs.arrays import StepArrays
+from mapexplore.envs.kernels import novelty_candidates
 
 COMPLETENESS, ENTROPY, SCAN, SLAM_POSE = "map_completeness", "map_entropy", "scan", "slam_pose"
 
@@ -233,13 +234,12 @@ class Curiosity(RewardTerm):
             ks = np.full(n, self.k)
         else:
             ks = self.novelty_distance(_get(nxt, SCAN, n))
-        near_wall = _scan_min(nxt, n) < self.wall_margin
-        # A robot within k of the position it last added is not novel (the nearest one in M
-        # is no farther), which settles most steps at once. The margin covers numpy's hypot
-        # and math.hypot differing in the last bit: only the loop below decides novelty.
-        last = np.hypot(pose[:, 0] - self._last[:, 0], pose[:, 1] - self._last[:, 1])
+        # Robots next to a wall, or within k of the position they last added, are settled
+        # at once (novelty_candidates); only the others search their memory, here.
+        idx = np.empty(n, np.int64)
+        m = novelty_candidates(pose, self._last, ks, _scan_min(nxt, n), self.wall_margin, idx)
         out = np.zeros(n)
-        for i in np.flatnonzero(~near_wall & (last > ks - 1e-9)):
+        for i in idx[:m]:
             x, y = pose[i, 0], pose[i, 1]
             mem = self.memory[i]
             d = [math.hypot(x - px, y - py) for px, py in mem]

@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
@@ -17,8 +17,19 @@ from mapexplore.rewards.terms import TERMS, RewardTerm
 TERMS_KEY = "reward_terms"
 
 
+def term_share(shares, name: str, terms) -> torch.Tensor:
+    """Term ``name``'s column ``(..., 1)`` of a ``reward_terms`` tensor ``(..., K)`` whose
+    columns are the terms ``terms`` (``Reward.terms``, or
+    :func:`~mapexplore.envs.factory.reward_terms` of the env)."""
+    j = list(terms).index(name)
+    return shares[..., j : j + 1]
+
+
 class Reward(Transform):
-    """Write ``reward`` from named terms, and each term's paid share under ``reward_terms``.
+    """Write ``reward`` from named terms, and each term's paid share under ``reward_terms``:
+    one float32 tensor ``(*b, K)``, a column per term in declaration order (read one with
+    :func:`term_share`). One tensor rather than a tensordict of a key each: a nested
+    tensordict costs TorchRL's bookkeeping tens of microseconds at every step.
 
     Terminal terms (map completed, crashed) follow thesis eq. 4.1 when ``exclusive``: a step
     that completes the map pays only that term, otherwise a crashed step pays only the crash
@@ -70,9 +81,9 @@ class Reward(Transform):
         for term in self.terms.values():
             term.reset(idx, tensordict_reset, n)
 
-    def zero_shares(self, b, device=None) -> TensorDict:
+    def zero_shares(self, b, device=None) -> torch.Tensor:
         """Every term's share at a reset: 0."""
-        return _shares({k: torch.zeros((*b, 1)) for k in self.terms}, b, device)
+        return torch.zeros((*b, len(self.terms)), device=device)
 
     def pay(self, prev, nxt, n: int) -> np.ndarray:
         """What a step pays: a float32 block ``(n, 1 + terms)``, the total then each term's
@@ -89,11 +100,10 @@ class Reward(Transform):
         compose_reward(values, fired, self._terminal, self.exclusive, block)
         return block
 
-    def columns(self, block: np.ndarray, b, device=None) -> tuple[torch.Tensor, TensorDict]:
-        """``reward`` and the ``reward_terms`` tensordict of a :meth:`pay` block, as
-        ``(*b, 1)`` tensors sharing the block's memory."""
-        cols = [as_tensor(block[:, j : j + 1], b, device) for j in range(block.shape[1])]
-        return cols[0], _shares(dict(zip(self.terms, cols[1:], strict=True)), b, device)
+    def columns(self, block: np.ndarray, b, device=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``reward`` ``(*b, 1)`` and ``reward_terms`` ``(*b, K)`` of a :meth:`pay` block,
+        sharing the block's memory."""
+        return as_tensor(block[:, :1], b, device), as_tensor(block[:, 1:], b, device)
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
@@ -120,17 +130,8 @@ class Reward(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         b = observation_spec.shape
-        observation_spec[TERMS_KEY] = Composite(
-            {k: Unbounded((*b, 1), dtype=torch.float32) for k in self.terms}, shape=b
-        )
+        observation_spec[TERMS_KEY] = Unbounded((*b, len(self.terms)), dtype=torch.float32)
         return observation_spec
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         raise RuntimeError("Reward is stateful and only runs inside an environment")
-
-
-def _shares(columns: dict[str, torch.Tensor], b, device) -> TensorDict:
-    """The ``reward_terms`` tensordict of ``(*b, 1)`` columns built here (shaped and placed
-    already, so built without the constructor's per-key checks, which cost microseconds at
-    every step)."""
-    return TensorDict._new_unsafe(columns, batch_size=torch.Size(b), device=device)
