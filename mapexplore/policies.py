@@ -112,6 +112,34 @@ class WallFollowerSource:
 SCRIPTED = {"frontier": FrontierSource, "wall_follower": WallFollowerSource}
 
 
+def with_checkpoint_features(cfg: DictConfig) -> DictConfig:
+    """``cfg`` with the ``features`` its checkpoint was trained on.
+
+    A trained agent reads only the observation it learned on (its parts, beams and map
+    crop), so ``mode=eval`` takes that layout from the checkpoint rather than from the run's
+    config, as it takes the agent from it, and logs when the two differ. A scripted
+    explorer, or a missing checkpoint (refused by :func:`load_source`), keeps ``cfg``.
+    """
+    import logging
+
+    from mapexplore.run.recorder import RunDir
+
+    if cfg.algo.name in SCRIPTED or not cfg.checkpoint:
+        return cfg
+    path = Path(str(cfg.checkpoint)).expanduser()
+    if not path.is_file():
+        return cfg
+    trained = (RunDir(path.parent).load_checkpoint(path).get("config") or {}).get("features")
+    if not trained:
+        return cfg
+    if OmegaConf.to_container(cfg.features, resolve=True) != trained:
+        logging.getLogger("mapexplore.eval").info(
+            "features of the checkpoint, which reads only the observation it learned on: %s",
+            trained,
+        )
+    return OmegaConf.merge(cfg, {"features": trained})
+
+
 def load_source(cfg: DictConfig, asked_algo: str | None = None):
     """The policy source ``mode=eval`` tests, a description and its training frames.
 

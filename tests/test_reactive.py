@@ -80,3 +80,10 @@ def test_the_reactive_study_trains_on_generated_plans(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     rows = (out / "episodes.csv").read_text().splitlines()
     assert any(",rooms-val-" in r for r in rows)
+    # its checkpoint is tested with the features it was trained on, none given here
+    test = tmp_path / "test"
+    proc = run_app("mode=eval", f"checkpoint={out / 'latest.pt'}", "env.floorplan=maze",
+                   "threads=1", f"hydra.run.dir={test}")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "features of the checkpoint" in proc.stderr + proc.stdout
+    assert (test / "episodes.csv").read_text().count(",maze,") >= 1

@@ -29,8 +29,9 @@ def job_identity(cfg: DictConfig) -> dict:
 def evaluate_run(cfg: DictConfig, out_dir: Path, asked_algo: str | None = None) -> dict:
     """``mode=eval`` into ``out_dir``; returns the summary (``summary.json``)."""
     from mapexplore.envs.factory import make_env
-    from mapexplore.policies import load_source
+    from mapexplore.policies import load_source, with_checkpoint_features
 
+    cfg = with_checkpoint_features(cfg)
     source, info, frames = load_source(cfg, asked_algo)
     run = RunDir(out_dir)
     claim = run.claim("eval", job_identity(cfg), bool(cfg.resume))
