@@ -81,3 +81,36 @@ def test_fused_env_passes_torchrl_spec_checks_and_finds_its_parts():
     check_env_specs(env)
     assert find_transform(env, Reward).terms["curiosity"].k == pytest.approx(0.8)
     assert find_transform(env, EpisodeStep).max_steps == 60
+
+
+def test_chain_steps_as_compose_does_with_an_inverse_transform_appended():
+    from torchrl.envs import Compose
+
+    from mapexplore.agents.ddpg import UnitActions
+    from mapexplore.envs.step import Chain
+
+    cfg = _cfg("curiosity", 0.29)
+    envs = [make_env(cfg, num_envs=3, seed=5) for _ in range(2)]
+    plain = envs[1]
+    parts = list(plain.transform)
+    for t in parts:
+        t.reset_parent()
+    plain.transform = Compose(*parts)
+    for env in envs:
+        env.append_transform(UnitActions(loc=torch.tensor([0.1, 0.0]), scale=torch.tensor([0.1, 1.0])))
+    assert type(envs[0].transform) is Chain and type(plain.transform) is Compose
+    assert [type(t) for t in envs[0].transform] == [type(t) for t in plain.transform]
+    a, b = (torch.stack(_rollout(env, 120)) for env in envs)
+    assert set(a.keys(True, True)) == set(b.keys(True, True))
+    for key in a.keys(True, True):
+        assert torch.equal(a[key], b[key]), key
+    assert a["next", "done"].sum() >= 1
+    # the inverse pass ran: the base env got the actions scaled to [0, 0.2] x [-1, 1]
+    env, seen = envs[0], []
+    inner = env.base_env._step
+    env.base_env._step = lambda td: (seen.append(td["action"].clone()), inner(td))[1]
+    td = env.reset()
+    td["action"] = torch.tensor([[-1.0, -1.0], [1.0, 0.5], [0.0, 0.0]])
+    env.step(td)
+    expected = torch.tensor([[0.0, -1.0], [0.2, 0.5], [0.1, 0.0]])
+    assert torch.allclose(seen[0], expected)

@@ -402,12 +402,48 @@ def _fidelity_ddpg(results: Path) -> Finding | None:
     )
 
 
+def _fidelity_rbpf(results: Path) -> Finding | None:
+    """§5.1 with the thesis's SLAM and noise in the loop (``slam=rbpf``, lidar and odometry
+    noise): curiosity meets the convergence rule on maze before the oracle. Not settled
+    while an arm has fewer than 3 seeds."""
+    study = "fidelity_rbpf"
+    if not (results / study / "runs.csv").is_file():
+        return None
+    r = _runs(results, study)
+    arms = ["ddpg_curiosity", "ddpg_oracle"]
+    parts, firsts = [], {}
+    for method in arms:
+        a = r[r.method == method]
+        if a.empty:
+            parts.append(f"{NAMES[method]}: no runs yet")
+            continue
+        met = a[a.stopped_at_convergence.astype(str) == "True"]
+        firsts[method] = (len(met), met.frames.mean() if len(met) else float("inf"))
+        at_c = int((a.eval_success_rate * a.eval_episodes).round().sum())
+        where = f" at {spread(met.frames, _int)}" if len(met) else ""
+        parts.append(
+            f"{NAMES[method]} {len(met)}/{len(a)}{where}; test "
+            f"{spread(a.eval_map_completeness)}, {at_c}/{int(a.eval_episodes.sum())} at C"
+        )
+    settled = all((r.method == m).sum() >= 3 for m in arms)
+    ref = [f"{NAMES[m]} {_int(thesis.convergence(m, 'maze'))}" for m in arms]
+    return Finding(
+        "curiosity converges on maze before the oracle with the particle filter and sensor "
+        "noise in the loop (`slam=rbpf`; runs meeting the rule, frames)",
+        "; ".join(ref),
+        "; ".join(parts),
+        _first_verdict(firsts) if settled else "not settled",
+        f"results/{study}/runs.csv",
+        study,
+    )
+
+
 def findings(results: Path) -> list[Finding]:
     """Every row of the findings table, computed from ``results``."""
     return [
         _convergence(results),
         *_maze_test(results),
-        *[f for f in [_fidelity_ddpg(results)] if f is not None],
+        *[f for f in [_fidelity_ddpg(results), _fidelity_rbpf(results)] if f is not None],
         _apartment_convergence(results),
         _apartment_order(results),
         _generalisation(results),

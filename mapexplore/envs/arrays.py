@@ -62,7 +62,7 @@ class StepArrays:
             t = self._leaves.get(key) if self._leaves is not None else None
             if t is None or not isinstance(t, torch.Tensor):
                 t = self.td.get(key)
-            if t.requires_grad or t.device.type != "cpu":
+            if t.requires_grad or not t.is_cpu:  # is_cpu: no torch.device built (~0.7 µs)
                 t = t.detach().cpu()
             value = self._np[key] = t.numpy().reshape(self.n, -1)
         return value

@@ -90,7 +90,7 @@ def make_env(
     from omegaconf import OmegaConf
 
     from mapexplore.envs import episode as E
-    from mapexplore.envs.step import EpisodeStep
+    from mapexplore.envs.step import Chain, EpisodeStep
 
     env_cfg = OmegaConf.to_container(cfg["env"], resolve=True)
     ep, feat = cfg["episode"], cfg["features"]
@@ -110,6 +110,9 @@ def make_env(
     rules = E.MapCompletion(float(ep.completeness_threshold), float(ep.l_min))
     features = _features(cfg, sim, env.base_env.source.bounds)
     metrics = E.EpisodeMetrics(list(reward.terms))
+    mapping = env.transform
+    mapping.reset_parent()
+    env.transform = Chain(mapping)  # later transforms (an agent's) are appended to it
     env.append_transform(EpisodeStep(int(ep.max_steps), rules, features, reward, metrics))
     return env
 

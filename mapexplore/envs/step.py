@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite
-from torchrl.envs.transforms import Transform
+from torchrl.envs.transforms import Compose, Transform
 
 from mapexplore.envs.arrays import StepArrays, as_tensor, batch_n, write
 from mapexplore.envs.episode import EpisodeMetrics, MapCompletion
@@ -34,6 +34,49 @@ _NO_FLAGS = np.zeros((0, 1), bool)
 #: The stages :attr:`EpisodeStep.profile` times, in the order they run.
 #: ``write`` is the episode totals and every tensor and tensordict the step writes.
 STAGES = ("episode_rules", "features", "reward", "metrics", "write")
+
+
+class Chain(Compose):
+    """TorchRL's ``Compose``, stepped without ``nn.ModuleList``'s indexing.
+
+    ``Compose`` reaches its transforms through an ``nn.ModuleList``: an attribute lookup
+    and, in the inverse pass, an indexing per transform, each a few microseconds at every
+    step. ``Chain`` reads the list's entries once per call and runs them in the same order,
+    so it is ``Compose`` in every other respect (appending, inserting, popping, specs).
+    """
+
+    def _parts(self) -> tuple[Transform, ...]:
+        return tuple(self._modules["transforms"]._modules.values())
+
+    def _step(self, tensordict, next_tensordict):
+        for t in self._parts():
+            next_tensordict = t._step(tensordict, next_tensordict)
+        return next_tensordict
+
+    def _call(self, next_tensordict):
+        for t in self._parts():
+            next_tensordict = t._call(next_tensordict)
+        return next_tensordict
+
+    def _inv_call(self, tensordict):
+        for t in reversed(self._parts()):
+            tensordict = t._inv_call(tensordict)
+        return tensordict
+
+    def _post_step_mdp_hooks(self, tensordict, tensordict_):
+        for t in self._parts():
+            tensordict, tensordict_ = t._post_step_mdp_hooks(tensordict, tensordict_)
+        return tensordict, tensordict_
+
+    def transform_env_device(self, device):
+        for t in self._parts():
+            device = t.transform_env_device(device)
+        return device
+
+    def transform_env_batch_size(self, batch_size):
+        for t in self._parts():
+            batch_size = t.transform_env_batch_size(batch_size)
+        return batch_size
 
 
 class EpisodeStep(Transform):
