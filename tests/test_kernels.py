@@ -11,7 +11,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from mapexplore.envs.kernels import add_step, compose_reward
+from mapexplore.envs.kernels import add_step, compose_reward, episode_row
 from mapexplore.rewards import Curiosity
 
 
@@ -80,6 +80,28 @@ def test_add_step_equals_the_numpy_totals(n):
         true = now
     np.testing.assert_array_equal(totals, ref)
     np.testing.assert_array_equal(n_eff_min, ref_min)
+
+
+@pytest.mark.parametrize("n", [1, 16])
+def test_episode_row_equals_the_numpy_columns(n):
+    rng = np.random.default_rng(n)
+    for terms in (0, 3):
+        totals = rng.normal(0, 30, (n, 5 + terms))
+        totals[:, 3] = rng.integers(0, 1000, n)  # actions, 0 at a reset
+        n_eff = rng.uniform(0, 100, n)
+        completeness = rng.uniform(0, 1, (n, 1)).astype(np.float32)
+        success = rng.random((n, 1)) < 0.5
+        out = np.empty((n, 8 + terms), np.float32)
+        episode_row(out, completeness, success, totals, n_eff)
+        ref = np.empty_like(out)
+        ref[:, 0:1] = completeness
+        ref[:, 1:2] = success
+        ref[:, 2:6] = totals[:, 0:4]
+        actions = ref[:, 5:6]
+        ref[:, 6:7] = totals[:, 4:5].astype(np.float32) / np.maximum(actions, np.float32(1.0))
+        ref[:, 7] = n_eff
+        ref[:, 8:] = totals[:, 5:]
+        np.testing.assert_array_equal(out, ref)
 
 
 def _novelty_by_search(memory, x, y, k, alpha):

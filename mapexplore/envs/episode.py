@@ -11,7 +11,7 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from mapexplore.envs.arrays import StepArrays, as_tensor, batch_n
-from mapexplore.envs.kernels import add_step
+from mapexplore.envs.kernels import add_step, episode_row
 from mapexplore.envs.transforms import COMPLETENESS, N_EFF, SLAM_POSE
 from mapexplore.rewards.transform import TERMS_KEY
 
@@ -125,15 +125,8 @@ class EpisodeMetrics(Transform):
     def totals(self, b, completeness: np.ndarray, success: np.ndarray, device=None):
         """The ``episode`` tensor ``(*b, K)`` of the running totals, the step's completeness
         and success (``(n, 1)`` arrays)."""
-        n, t = len(self._totals), self._totals
-        out = np.empty((n, len(self.columns)), np.float32)
-        out[:, 0:1] = completeness
-        out[:, 1:2] = success
-        out[:, 2:6] = t[:, 0:4]
-        actions = out[:, 5:6]
-        out[:, 6:7] = t[:, 4:5].astype(np.float32) / np.maximum(actions, np.float32(1.0))
-        out[:, 7] = self._n_eff
-        out[:, 8:] = t[:, 5:]
+        out = np.empty((len(self._totals), len(self.columns)), np.float32)
+        episode_row(out, completeness, success, self._totals, self._n_eff)
         return as_tensor(out, b, device)
 
     def _write(self, td: TensorDictBase) -> TensorDictBase:

@@ -74,6 +74,30 @@ def add_step(
 
 
 @numba.njit(cache=True, nogil=True)
+def episode_row(
+    out: np.ndarray,
+    completeness: np.ndarray,
+    success: np.ndarray,
+    totals: np.ndarray,
+    n_eff_min: np.ndarray,
+) -> None:
+    """The ``episode`` tensor's rows ``(n, 8 + terms)`` float32 from the totals
+    (:func:`add_step`'s layout): the step's completeness and success, the reward, crash
+    steps, length and actions, the mean pose error (the float32 sum over the float32 action
+    count, at least 1), the smallest effective sample size and each term's share."""
+    for i in range(out.shape[0]):
+        out[i, 0] = completeness[i, 0]
+        out[i, 1] = success[i, 0]
+        for j in range(4):
+            out[i, 2 + j] = totals[i, j]
+        actions = out[i, 5]
+        out[i, 6] = np.float32(totals[i, 4]) / max(actions, np.float32(1.0))
+        out[i, 7] = n_eff_min[i]
+        for j in range(5, totals.shape[1]):
+            out[i, 3 + j] = totals[i, j]
+
+
+@numba.njit(cache=True, nogil=True)
 def observe(
     obs: np.ndarray,
     scan: np.ndarray,
