@@ -475,6 +475,9 @@ def run(steps: int = 3000, plan: str = "apartment", repeat: int = 3) -> dict:
     _put_ratio(result, "robot_steps_ratio_64_to_16", paired_ratio(
         lambda: s64.rate(w64), lambda: s16.rate(w16)
     ))  # fmt: skip
+    _put_ratio(result, "train_env_robot_steps_ratio_64_to_16", paired_ratio(
+        lambda: t64.rate(w64), lambda: t16.rate(w16)
+    ))  # fmt: skip
     result["us_per_env_step_transforms_1"] = transform_times(train1)
     result["us_per_env_step_transforms_16"] = transform_times(train16, max(steps // 16, 20))
     result["us_per_env_step_stages_1"] = stage_times(train1, single)

@@ -135,7 +135,9 @@ def test_benchmark_prints_json_line():
     assert result["generate_ms_per_plan_rooms"] > 0 and result["generate_ms_per_plan_dungeon"] > 0
     # the training env is the simulator with mapping plus transforms: slower, never faster
     assert 0 < result["train_env_ratio_1"] < 1.5 and 0 < result["train_env_ratio_16"] < 1.5
-    for key in ("train_env_ratio_1", "train_env_ratio_16", "mixed_plans_ratio_16"):
+    ratios = ("train_env_ratio_1", "train_env_ratio_16", "mixed_plans_ratio_16",
+              "robot_steps_ratio_64_to_16", "train_env_robot_steps_ratio_64_to_16")  # fmt: skip
+    for key in ratios:
         q1, q3 = result[f"{key}_quartiles"]
         assert q1 <= result[key] <= q3, key
     assert {"MappingTransform", "EpisodeStep"} == set(result["us_per_env_step_transforms_1"])
