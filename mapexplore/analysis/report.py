@@ -8,7 +8,8 @@ built; the template (``analysis/REPRODUCTION.template.md``) types none. Placehol
 * ``{{findings}}``, ``{{studies}}``, ``{{appendix}}``: the findings table and the study lists;
 * ``{{conf:FILE:KEY}}``: a value of ``conf/FILE`` (``{{conf:budget/thesis.yaml:frames}}``);
 * ``{{cfg:KEY}}``: a value of the app's config at ``budget=thesis`` (``{{cfg:episode.max_steps}}``);
-* ``{{seeds:STUDY}}``: how many seeds each arm of a study ran (the range, if they differ);
+* ``{{seeds:STUDY}}``, ``{{seeds:STUDY:PLAN}}``: how many seeds each arm of a study (trained
+  on ``PLAN``) ran (the range, if they differ);
 * ``{{const:min_seeds_for_ci}}``, ``{{const:ci_level}}``: the spread's rule.
 
 Spread: below 5 seeds a study's spread is the range of its seeds' values, called that.
@@ -171,7 +172,7 @@ def _convergence(results: Path) -> Finding:
         if r.empty:
             f = full[(full.method == method) & (full.trained_on == "maze")]
             n_runs, n_met = int(f.runs.sum()), int(f.converged_once_runs.sum())
-            parts.append(f"{NAMES[method]} {n_met}/{n_runs}")
+            parts.append(f"{NAMES[method]} {n_met}/{n_runs} (400k-frame runs)")
             continue
         firsts[method] = (len(met), met.frames.mean() if len(met) else float("inf"))
         where = f" at {spread(met.frames, _int)}" if len(met) else ""
@@ -179,12 +180,54 @@ def _convergence(results: Path) -> Finding:
     ref = [f"{NAMES[m]} {_int(thesis.convergence(m, 'maze'))}" for m in REWARDS[:3]]
     verdict = _first_verdict(firsts)
     return Finding(
-        "curiosity converges first on maze (runs meeting the rule, frames at which they do)",
+        "curiosity converges first on maze (runs stopped at convergence, the frames at which "
+        "they stop)",
         "; ".join(ref) + "; baseline never",
         "; ".join(parts),
         verdict,
         "results/reward_comparison_thesis_stop/runs.csv",
         "reward_comparison_thesis_stop",
+    )
+
+
+def _first_convergence_per_run(results: Path, study: str, plan: str) -> pd.DataFrame:
+    """Per learning run of ``study`` trained on ``plan``: its method and the first frame at
+    which its last 10 training episodes all reached C (``nan`` if they never did), read
+    from the run's episodes file."""
+    from mapexplore.analysis.tables import first_convergence_step
+
+    runs = _runs(results, study)
+    runs = runs[(runs.trained_on == plan) & (runs.algo != "frontier")]
+    rows = []
+    for run in runs.itertuples():
+        stem = str(run.run).replace("=", "-").replace(",", "_")
+        e = pd.read_csv(results / study / "episodes" / f"{stem}.csv")
+        step = first_convergence_step(e[e.phase == "train"])
+        rows.append({"method": run.method, "seed": run.seed, "first": step})
+    return pd.DataFrame(rows)
+
+
+def _convergence_full(results: Path) -> Finding:
+    """Fig. 5.1c at the headline's seeds: the 400k-frame runs on maze, each run's first frame
+    at which the convergence rule is met (the frame at which a stopped run would stop)."""
+    study = "reward_comparison_thesis"
+    per_run = _first_convergence_per_run(results, study, "maze")
+    parts, firsts = [], {}
+    for method in REWARDS:
+        r = per_run[per_run.method == method]
+        met = r["first"].dropna()
+        firsts[method] = (len(met), met.mean() if len(met) else float("inf"))
+        where = f" at {spread(met, _int)}" if len(met) else ""
+        parts.append(f"{NAMES[method]} {len(met)}/{len(r)}{where}")
+    ref = [f"{NAMES[m]} {_int(thesis.convergence(m, 'maze'))}" for m in REWARDS[:3]]
+    return Finding(
+        "curiosity converges first on maze (400k-frame runs meeting the rule, the first "
+        "frame each does)",
+        "; ".join(ref) + "; baseline never",
+        "; ".join(parts),
+        _first_verdict(firsts),
+        f"results/{study}/episodes",
+        study,
     )
 
 
@@ -441,6 +484,7 @@ def _fidelity_rbpf(results: Path) -> Finding | None:
 def findings(results: Path) -> list[Finding]:
     """Every row of the findings table, computed from ``results``."""
     return [
+        _convergence_full(results),
         _convergence(results),
         *_maze_test(results),
         *[f for f in [_fidelity_ddpg(results), _fidelity_rbpf(results)] if f is not None],
@@ -619,8 +663,12 @@ def _cfg(root: Path, key: str, _cache: dict = {}) -> str:  # noqa: B006 - one co
     return _number(OmegaConf.select(_cache[root], key))
 
 
-def _seeds(results: Path, study: str) -> str:
+def _seeds(results: Path, arg: str) -> str:
+    """Seeds per learning arm of ``STUDY`` or, for ``STUDY:PLAN``, of its arms trained on
+    ``PLAN``."""
+    study, _, plan = arg.partition(":")
     r = pd.read_csv(results / study / "runs.csv")
+    r = r[r.trained_on == plan] if plan else r
     n = r[r.algo != "frontier"].groupby(["method", "trained_on"]).seed.nunique()
     return str(n.min()) if n.min() == n.max() else f"{n.min()}–{n.max()}"
 
