@@ -154,8 +154,8 @@ MIXED_PLANS = [f"gen:rooms/test/{i}" for i in range(16)]
 def mixed_plan_figures(steps: int, repeat: int) -> dict:
     """``mixed_plans_robot_steps_per_s_{16,64}``: a training env whose robots each draw their
     own plan from :data:`MIXED_PLANS`, and ``mixed_plans_ratio_*``: that rate over the rate
-    of the same batch in one plan, over the same plans, each round pairing the mixed batch
-    with the next plan's (:func:`paired_ratio`); ``one_plan_robot_steps_per_s_*`` is the
+    of the same batch in one plan, over the same plans, each cycle pairing the mixed batch
+    with every plan's (:func:`cycled_ratio`); ``one_plan_robot_steps_per_s_*`` is the
     harmonic mean of the 16 one-plan rates (the rate of spending equal time on each)."""
 
     def rate(env, n: int) -> tuple[float, float]:
@@ -171,17 +171,12 @@ def mixed_plan_figures(steps: int, repeat: int) -> dict:
         rates = [rate(env, n)[0] for env in singles]
         one = len(rates) / sum(1.0 / r for r in rates)
         out[f"one_plan_robot_steps_per_s_{n}"] = round(one, 1)
-        # paired: each round times the mixed batch against the next of the one-plan batches
+        # paired: each cycle times the mixed batch against each one-plan batch in turn
         window = max(steps // (2 * n), 5)
         mixed_run, single_runs = Stepper(mixed, n), [Stepper(e, n) for e in singles]
-        turns = [0]
-
-        def next_single(w=window, runs=single_runs, turns=turns) -> float:
-            turns[0] += 1
-            return runs[turns[0] % len(runs)].rate(w)
-
-        paired = paired_ratio(
-            lambda w=window, run=mixed_run: run.rate(w), next_single, rounds=2 * len(singles)
+        paired = cycled_ratio(
+            lambda w=window, run=mixed_run: run.rate(w),
+            [lambda w=window, run=run: run.rate(w) for run in single_runs],
         )
         _put_ratio(out, f"mixed_plans_ratio_{n}", paired)
     return out
@@ -275,6 +270,38 @@ def paired_ratio(top, bottom, rounds: int = 15) -> dict[str, float]:
             b = bottom()
             a = top()
         ratios.append(a / b)
+    q1, med, q3 = np.percentile(ratios, [25, 50, 75])
+    return {"ratio": round(float(med), 3), "q1": round(float(q1), 3), "q3": round(float(q3), 3)}
+
+
+def cycled_ratio(top, bottoms, cycles: int = 8) -> dict[str, float]:
+    """The ratio of ``top``'s rate to the harmonic mean of the rates of ``bottoms`` (one
+    env per plan), measured in pairs back to back.
+
+    Each cycle pairs ``top`` with each of ``bottoms`` in turn (as :func:`paired_ratio`
+    does, in alternating order), all windows of the same number of steps, and gives one
+    ratio: the bottoms' time over the top's, which is ``top`` over the bottoms' harmonic
+    mean in that cycle. The figure is the median of the cycles' ratios, with their
+    quartiles. Each cycle covers every plan, so a ratio does not move with the plan it was
+    paired with; drift slower than a cycle (a few seconds) cancels in it.
+
+    Args:
+        top: Callable returning a rate (one window).
+        bottoms: Callables returning rates (one window each).
+        cycles: Cycles timed.
+    """
+    ratios = []
+    for c in range(cycles):
+        t_top = t_bottom = 0.0
+        for k, bottom in enumerate(bottoms):
+            if (c + k) % 2 == 0:
+                a = top()
+                b = bottom()
+            else:
+                b = bottom()
+                a = top()
+            t_top, t_bottom = t_top + 1.0 / a, t_bottom + 1.0 / b
+        ratios.append(t_bottom / t_top)
     q1, med, q3 = np.percentile(ratios, [25, 50, 75])
     return {"ratio": round(float(med), 3), "q1": round(float(q1), 3), "q3": round(float(q3), 3)}
 

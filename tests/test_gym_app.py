@@ -116,6 +116,18 @@ def test_paired_ratio_cancels_drift_between_pairs():
     assert got == {"ratio": 1.5, "q1": 1.5, "q3": 1.5}
 
 
+def test_cycled_ratio_is_the_harmonic_mean_of_the_plans_and_cancels_drift():
+    from mapexplore.benchmark import cycled_ratio
+
+    # three plans of different speeds; the machine's speed halves every other cycle (of
+    # three pairs, six windows)
+    speed = iter(([1.0] * 6 + [0.5] * 6) * 5)
+    bottoms = [lambda r=r: r * next(speed) for r in (1.0, 2.0, 4.0)]
+    got = cycled_ratio(lambda: 2.0 * next(speed), bottoms, cycles=10)
+    harmonic = 3 / (1 / 1.0 + 1 / 2.0 + 1 / 4.0)
+    assert got["ratio"] == round(2.0 / harmonic, 3) == got["q1"] == got["q3"]
+
+
 def test_benchmark_prints_json_line():
     proc = subprocess.run(
         [sys.executable, "-m", "mapexplore.benchmark", "--steps", "60", "--repeat", "1"],
