@@ -97,7 +97,9 @@ def test_chain_steps_as_compose_does_with_an_inverse_transform_appended():
         t.reset_parent()
     plain.transform = Compose(*parts)
     for env in envs:
-        env.append_transform(UnitActions(loc=torch.tensor([0.1, 0.0]), scale=torch.tensor([0.1, 1.0])))
+        env.append_transform(
+            UnitActions(loc=torch.tensor([0.1, 0.0]), scale=torch.tensor([0.1, 1.0]))
+        )
     assert type(envs[0].transform) is Chain and type(plain.transform) is Compose
     assert [type(t) for t in envs[0].transform] == [type(t) for t in plain.transform]
     a, b = (torch.stack(_rollout(env, 120)) for env in envs)
