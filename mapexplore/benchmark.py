@@ -247,6 +247,11 @@ def _best(measure, repeat: int) -> tuple[float, float]:
     return round(runs[-1], 1), round(runs[len(runs) // 2], 1)
 
 
+def _median_quartiles(ratios: list[float]) -> dict[str, float]:
+    q1, med, q3 = np.percentile(ratios, [25, 50, 75])
+    return {"ratio": round(float(med), 3), "q1": round(float(q1), 3), "q3": round(float(q3), 3)}
+
+
 def paired_ratio(top, bottom, rounds: int = 15) -> dict[str, float]:
     """The ratio ``top() / bottom()`` of two rates, measured in pairs back to back.
 
@@ -270,8 +275,7 @@ def paired_ratio(top, bottom, rounds: int = 15) -> dict[str, float]:
             b = bottom()
             a = top()
         ratios.append(a / b)
-    q1, med, q3 = np.percentile(ratios, [25, 50, 75])
-    return {"ratio": round(float(med), 3), "q1": round(float(q1), 3), "q3": round(float(q3), 3)}
+    return _median_quartiles(ratios)
 
 
 def cycled_ratio(top, bottoms, cycles: int = 8) -> dict[str, float]:
@@ -302,8 +306,7 @@ def cycled_ratio(top, bottoms, cycles: int = 8) -> dict[str, float]:
                 a = top()
             t_top, t_bottom = t_top + 1.0 / a, t_bottom + 1.0 / b
         ratios.append(t_bottom / t_top)
-    q1, med, q3 = np.percentile(ratios, [25, 50, 75])
-    return {"ratio": round(float(med), 3), "q1": round(float(q1), 3), "q3": round(float(q3), 3)}
+    return _median_quartiles(ratios)
 
 
 def _put_ratio(result: dict, key: str, paired: dict[str, float]) -> None:

@@ -194,14 +194,14 @@ def _first_convergence_per_run(results: Path, study: str, plan: str) -> pd.DataF
     """Per learning run of ``study`` trained on ``plan``: its method and the first frame at
     which its last 10 training episodes all reached C (``nan`` if they never did), read
     from the run's episodes file."""
+    from mapexplore.analysis.load import record_name
     from mapexplore.analysis.tables import first_convergence_step
 
     runs = _runs(results, study)
     runs = runs[(runs.trained_on == plan) & (runs.algo != "frontier")]
     rows = []
     for run in runs.itertuples():
-        stem = str(run.run).replace("=", "-").replace(",", "_")
-        e = pd.read_csv(results / study / "episodes" / f"{stem}.csv")
+        e = pd.read_csv(results / study / "episodes" / f"{record_name(str(run.run))}.csv")
         step = first_convergence_step(e[e.phase == "train"])
         rows.append({"method": run.method, "seed": run.seed, "first": step})
     return pd.DataFrame(rows)
