@@ -160,6 +160,15 @@ def _maze_test(results: Path) -> list[Finding]:
     return rows
 
 
+def _rule_part(method: str, met: pd.Series, runs: int) -> tuple[tuple[int, float], str]:
+    """An arm's convergence cell from the frames at which its runs met the rule (``met``,
+    one per run that did) out of ``runs``: ``(runs meeting it, mean frame)`` for
+    :func:`_first_verdict`, and ``name k/n at <spread>``."""
+    where = f" at {spread(met, _int)}" if len(met) else ""
+    first = (len(met), met.mean() if len(met) else float("inf"))
+    return first, f"{NAMES[method]} {len(met)}/{runs}{where}"
+
+
 def _convergence(results: Path) -> Finding:
     """Fig. 5.1c: curiosity meets the convergence rule first on maze."""
     stop = _runs(results, "reward_comparison_thesis_stop")
@@ -174,9 +183,8 @@ def _convergence(results: Path) -> Finding:
             n_runs, n_met = int(f.runs.sum()), int(f.converged_once_runs.sum())
             parts.append(f"{NAMES[method]} {n_met}/{n_runs} (400k-frame runs)")
             continue
-        firsts[method] = (len(met), met.frames.mean() if len(met) else float("inf"))
-        where = f" at {spread(met.frames, _int)}" if len(met) else ""
-        parts.append(f"{NAMES[method]} {len(met)}/{len(r)}{where}")
+        firsts[method], part = _rule_part(method, met.frames, len(r))
+        parts.append(part)
     ref = [f"{NAMES[m]} {_int(thesis.convergence(m, 'maze'))}" for m in REWARDS[:3]]
     verdict = _first_verdict(firsts)
     return Finding(
@@ -215,10 +223,8 @@ def _convergence_full(results: Path) -> Finding:
     parts, firsts = [], {}
     for method in REWARDS:
         r = per_run[per_run.method == method]
-        met = r["first"].dropna()
-        firsts[method] = (len(met), met.mean() if len(met) else float("inf"))
-        where = f" at {spread(met, _int)}" if len(met) else ""
-        parts.append(f"{NAMES[method]} {len(met)}/{len(r)}{where}")
+        firsts[method], part = _rule_part(method, r["first"].dropna(), len(r))
+        parts.append(part)
     ref = [f"{NAMES[m]} {_int(thesis.convergence(m, 'maze'))}" for m in REWARDS[:3]]
     return Finding(
         "curiosity converges first on maze (400k-frame runs meeting the rule, the first "
@@ -461,12 +467,11 @@ def _fidelity_rbpf(results: Path) -> Finding | None:
             parts.append(f"{NAMES[method]}: no runs yet")
             continue
         met = a[a.stopped_at_convergence.astype(str) == "True"]
-        firsts[method] = (len(met), met.frames.mean() if len(met) else float("inf"))
+        firsts[method], part = _rule_part(method, met.frames, len(a))
         at_c = int((a.eval_success_rate * a.eval_episodes).round().sum())
-        where = f" at {spread(met.frames, _int)}" if len(met) else ""
         parts.append(
-            f"{NAMES[method]} {len(met)}/{len(a)}{where}; test "
-            f"{spread(a.eval_map_completeness)}, {at_c}/{int(a.eval_episodes.sum())} at C"
+            f"{part}; test {spread(a.eval_map_completeness)}, "
+            f"{at_c}/{int(a.eval_episodes.sum())} at C"
         )
     settled = all((r.method == m).sum() >= 3 for m in arms)
     ref = [f"{NAMES[m]} {_int(thesis.convergence(m, 'maze'))}" for m in arms]
