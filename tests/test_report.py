@@ -8,6 +8,7 @@ import shutil
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from mapexplore.analysis import report
 
@@ -88,3 +89,10 @@ def test_spread_is_a_range_below_five_seeds_and_an_interval_from_five():
     five = report.spread([0.2, 0.3, 0.4, 0.5, 0.6])
     assert five.startswith("0.400 (95 % CI ") and "range" not in five
     assert report.spread([]) == "—" and report.spread([0.25]) == "0.250"
+
+
+def test_seeds_placeholder_of_a_plan_without_runs_is_a_clear_error():
+    results = ANALYSIS / "results"
+    assert report._seeds(results, "reward_comparison_thesis:maze") == "5"
+    with pytest.raises(SystemExit, match=r"seeds:reward_comparison_thesis:nowhere.*no learning"):
+        report._seeds(results, "reward_comparison_thesis:nowhere")

@@ -675,6 +675,8 @@ def _seeds(results: Path, arg: str) -> str:
     r = pd.read_csv(results / study / "runs.csv")
     r = r[r.trained_on == plan] if plan else r
     n = r[r.algo != "frontier"].groupby(["method", "trained_on"]).seed.nunique()
+    if n.empty:
+        raise SystemExit(f"error: {{{{seeds:{arg}}}}}: no learning runs in {study}/runs.csv")
     return str(n.min()) if n.min() == n.max() else f"{n.min()}–{n.max()}"
 
 
