@@ -6,7 +6,10 @@ much a fixed weighting of the candidate features shortens the path to C.
 Each score is ``-path_m + weight * bonus`` over the candidate features of
 :data:`~mapexplore.envs.decision.CANDIDATE_FEATURES` (``gain``: the unknown share within the
 lidar's range of the goal; ``size``: the goal's frontier size, capped at 5 m; ``gain_size``:
-their product). With weight 0 it is the nearest goal (the nearest-frontier explorer). Every
+their product). With weight 0 it is the nearest goal (the nearest-frontier explorer). The
+``tour`` score looks one tour ahead, after the TSP distance cost of Kulich, Faigl and Přeučil
+(ICRA 2011): ``-path_m - weight * tour_m``, where ``tour_m`` is the straight-line length of the
+greedy nearest-neighbour tour from the goal through the other goals. Every
 score runs as :class:`~mapexplore.envs.decision.GoalExplorer` with the unseen-plans
 benchmark's protocol (``+experiment=unseen_plans``: 3.5 m lidar with noise, T = 25 steps per
 m², first start, one episode) on the first ``count`` plans of the family's ``val`` split,
@@ -19,6 +22,7 @@ from ``episodes.csv``.
 from __future__ import annotations
 
 import argparse
+import types
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +33,40 @@ from mapexplore.envs.decision import CANDIDATE_FEATURES
 
 #: The bonuses a score may add to minus the path, by name.
 BONUSES = ("gain", "size", "gain_size")
-DEFAULT_SCORES = [("nearest", 0.0)] + [(b, w) for b in BONUSES for w in (0.5, 1.0, 2.0)]
+DEFAULT_SCORES = [("nearest", 0.0)] + [(b, w) for b in (*BONUSES, "tour") for w in (0.5, 1.0, 2.0)]
+
+
+def tour_lengths(xy: np.ndarray) -> np.ndarray:
+    """For each point, the length of the greedy nearest-neighbour tour that starts there and
+    visits every other point (straight lines)."""
+    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    out = np.zeros(len(xy))
+    for start in range(len(xy)):
+        left = np.ones(len(xy), dtype=bool)
+        cur = start
+        for _ in range(len(xy) - 1):
+            left[cur] = False
+            nxt = int(np.argmin(np.where(left, d[cur], np.inf)))
+            out[start] += d[cur, nxt]
+            cur = nxt
+    return out
+
+
+def tour_choice(weight: float):
+    """A :meth:`GoalExplorer.choose` that takes the goal of least ``path + weight * tour``
+    (the rescuer as in :class:`GoalExplorer`)."""
+
+    def choose(explorer, cands) -> int:
+        explorer.decisions += 1
+        if explorer.stalled():
+            explorer.rescues += 1
+            return 0
+        n = min(len(cands.goals), explorer.k)
+        goals = np.asarray(cands.goals[:n])
+        xy = explorer._xy(goals[:, 0], goals[:, 1])
+        return int(np.argmin(cands.lengths[:n] + weight * tour_lengths(xy)))
+
+    return choose
 
 
 class HandScore(torch.nn.Module):
@@ -68,19 +105,24 @@ def run(family: str, count: int, scores) -> pd.DataFrame:
     params = GoalDQNParams()
 
     class Source:  # a policy source whose agent's scorer is the hand score
-        def __init__(self, scorer):
+        def __init__(self, bonus, weight):
+            kind = "nearest" if bonus == "tour" else bonus
+            scorer = HandScore(kind, weight, params.max_candidates)
             self.agent = type("HandAgent", (), {"scorer": scorer})()
+            self.choose = tour_choice(weight) if bonus == "tour" else None
 
         def make(self, c, seed):
-            return GoalDQNAgent.test_env(c, params, self.agent, seed)
+            env, explorer = GoalDQNAgent.test_env(c, params, self.agent, seed)
+            if self.choose is not None:
+                explorer.choose = types.MethodType(self.choose, explorer)
+            return env, explorer
 
     rows = []
     for bonus, weight in scores:
-        scorer = HandScore(bonus, weight, params.max_candidates)
         for i in range(count):
             plan = f"gen:{family}/val/{i}"
             c = OmegaConf.merge(cfg, {"env": {"floorplan": plan}})
-            ep = evaluate_on(c, Source(scorer)).episodes[0]
+            ep = evaluate_on(c, Source(bonus, weight)).episodes[0]
             totals = episode_values(ep.last["next", "episode"])
             rows.append({"score": bonus, "weight": weight, "floorplan": plan,
                          "success": int(totals["success"]),
@@ -128,10 +170,19 @@ def main() -> None:
     parser.add_argument(
         "--page-only", action="store_true", help="rebuild README.md from episodes.csv"
     )
+    parser.add_argument(
+        "--only", help="run only the scores named (comma-separated, e.g. tour) and replace "
+        "their rows of episodes.csv"
+    )  # fmt: skip
     args = parser.parse_args()
     out = args.out / args.family
     out.mkdir(parents=True, exist_ok=True)
-    if not args.page_only:
+    if args.only:
+        names = args.only.split(",")
+        new = run(args.family, args.count, [s for s in DEFAULT_SCORES if s[0] in names])
+        old = pd.read_csv(out / "episodes.csv")
+        pd.concat([old[~old["score"].isin(names)], new]).to_csv(out / "episodes.csv", index=False)
+    elif not args.page_only:
         run(args.family, args.count, DEFAULT_SCORES).to_csv(out / "episodes.csv", index=False)
     episodes = pd.read_csv(out / "episodes.csv")
     (out / "README.md").write_text(page(episodes, args.family))

@@ -218,3 +218,6 @@ def test_hand_scores_rank_by_path_and_their_page_reads_the_episodes():
     episodes = pd.DataFrame(rows, columns=["score", "weight", "floorplan", "success", "path_m"])
     page = hs.page(episodes, "rooms")
     assert "| gain | 1 | 1/2 | 0.800 (0.800–0.800) |" in page  # plan b: gain did not map it
+    # the tour score's lookahead: greedy nearest-neighbour tours over 0, 1 and 3 on a line
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
+    assert np.allclose(hs.tour_lengths(xy), [3.0, 4.0, 3.0])
