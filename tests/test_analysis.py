@@ -492,6 +492,26 @@ def test_a_results_folder_loads_like_its_runs_and_a_new_run_wins_over_its_copy(t
         load_runs(out)
 
 
+def test_records_of_run_directories_given_one_by_one_are_exported(tree, tmp_path):
+    """Runs named on the command line one directory each (not their sweep) keep their
+    records too, so that their results folder can be analysed again on its own."""
+    from mapexplore.analysis.load import export_records
+
+    dirs = sorted(p.parent for p in (tree / "sweep").rglob("episodes.csv"))
+    assert len(dirs) >= 2
+    runs = load_runs(*dirs)
+    out = tmp_path / "results"
+    out.mkdir()
+    runs.runs.to_csv(out / "runs.csv", index=False)
+    export_records(runs, out)
+    for d in dirs:
+        assert runs.run_dir(d.name) == d
+        copied = out / "episodes" / f"{d.name}.csv"
+        assert copied.read_bytes() == (d / "episodes.csv").read_bytes()
+    again = load_runs(out)
+    assert set(again.kept) == {d.name for d in dirs}
+
+
 def test_reanalyse_rebuilds_a_results_folder_and_records_the_commit(tree, tmp_path):
     """``analysis/reanalyse.sh`` reruns the notebook on a results folder alone, into itself,
     and appends the command and commit to its COMMANDS.md; a folder that is not a results

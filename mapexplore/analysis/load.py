@@ -86,10 +86,14 @@ class Runs:
     kept: dict[str, Path] = field(default_factory=dict)
 
     def run_dir(self, run: str) -> Path:
-        """The directory of run ``run`` (as in the ``run`` column)."""
+        """The directory of run ``run`` (as in the ``run`` column): below a root, or a root
+        itself (a run directory given on its own is named by its folder)."""
         for root in self.roots:
             if (root / run).is_dir():
                 return root / run
+        for root in self.roots:
+            if root.name == run and (root / "episodes.csv").is_file():
+                return root
         raise KeyError(run)
 
     def record(self, run: str, name: str) -> Path | None:
