@@ -162,7 +162,7 @@ def page(episodes: pd.DataFrame, family: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--family", default="rooms")
     parser.add_argument("--count", type=int, default=20)
@@ -174,15 +174,21 @@ def main() -> None:
         "--only", help="run only the scores named (comma-separated, e.g. tour) and replace "
         "their rows of episodes.csv"
     )  # fmt: skip
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     out = args.out / args.family
-    out.mkdir(parents=True, exist_ok=True)
     if args.only:
         names = args.only.split(",")
+        unknown = sorted(set(names) - {name for name, _ in DEFAULT_SCORES})
+        if unknown:
+            known = ", ".join(dict.fromkeys(name for name, _ in DEFAULT_SCORES))
+            parser.error(f"--only: unknown scores {unknown}; the scores are {known}")
+        if not (out / "episodes.csv").is_file():
+            parser.error(f"--only replaces rows of {out / 'episodes.csv'}, which does not exist")
         new = run(args.family, args.count, [s for s in DEFAULT_SCORES if s[0] in names])
         old = pd.read_csv(out / "episodes.csv")
         pd.concat([old[~old["score"].isin(names)], new]).to_csv(out / "episodes.csv", index=False)
     elif not args.page_only:
+        out.mkdir(parents=True, exist_ok=True)
         run(args.family, args.count, DEFAULT_SCORES).to_csv(out / "episodes.csv", index=False)
     episodes = pd.read_csv(out / "episodes.csv")
     (out / "README.md").write_text(page(episodes, args.family))

@@ -221,3 +221,21 @@ def test_hand_scores_rank_by_path_and_their_page_reads_the_episodes():
     # the tour score's lookahead: greedy nearest-neighbour tours over 0, 1 and 3 on a line
     xy = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
     assert np.allclose(hs.tour_lengths(xy), [3.0, 4.0, 3.0])
+
+
+def test_hand_scores_only_refuses_unknown_scores_and_a_missing_episodes_file(tmp_path, capsys):
+    """``--only`` names scores that exist, and replaces rows of an episodes file that does."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "hand_scores", ROOT / "analysis" / "hand_scores.py"
+    )
+    hs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hs)
+    with pytest.raises(SystemExit):
+        hs.main(["--only", "tuor", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert "--only: unknown scores ['tuor']; the scores are nearest, gain" in err
+    with pytest.raises(SystemExit):
+        hs.main(["--only", "tour", "--out", str(tmp_path)])
+    assert "which does not exist" in capsys.readouterr().err
