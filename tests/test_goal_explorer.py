@@ -239,3 +239,43 @@ def test_hand_scores_only_refuses_unknown_scores_and_a_missing_episodes_file(tmp
     with pytest.raises(SystemExit):
         hs.main(["--only", "tour", "--out", str(tmp_path)])
     assert "which does not exist" in capsys.readouterr().err
+
+
+def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the_run(
+    monkeypatch,
+):
+    """``analysis/rollout_bound.py``: with one goal tried it drives nearest frontier's route
+    (the hand scores' committed ``nearest`` row); a pickled copy of env and explorer taken at
+    the start drives the same route again; the page reads the episodes."""
+    import importlib.util
+    import sys
+
+    import pandas as pd
+
+    from mapexplore.run.training import dump_snapshot, load_snapshot
+
+    spec = importlib.util.spec_from_file_location(
+        "rollout_bound", ROOT / "analysis" / "rollout_bound.py"
+    )
+    rb = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "rollout_bound", rb)  # its explorer class pickles by name
+    spec.loader.exec_module(rb)
+    cfg, params = rb.config()
+    env, explorer, steps = rb.make(cfg, params, "gen:rooms/val/0")
+    chooser = rb.Rollout(explorer, 1, steps)
+    with torch.no_grad():
+        explorer.reset()
+        td = env.reset()
+        snap, explorer_blob = dump_snapshot((env, td)), dump_snapshot(explorer)
+        success, path = rb.drive(env, explorer, td, steps)
+        env2, td2 = load_snapshot(snap)
+        copy = load_snapshot(explorer_blob)
+        assert copy.hook is None and copy.before is None
+        again = rb.drive(env2, copy, td2, steps)
+    nearest = pd.read_csv(ROOT / "analysis/results/explorer/hand_scores/rooms/episodes.csv")
+    row = nearest[(nearest["score"] == "nearest") & (nearest["floorplan"] == "gen:rooms/val/0")]
+    assert success and round(path, 4) == row["path_m"].item()
+    assert chooser.rollouts == 0 and again == (success, path)
+    rows = [(1, "a", 1, 10.0, 0), (1, "b", 1, 20.0, 0), (3, "a", 1, 9.0, 30), (3, "b", 0, 25.0, 50)]
+    episodes = pd.DataFrame(rows, columns=["k", "floorplan", "success", "path_m", "rollouts"])
+    assert "| 3 | 1/2 | 0.900 (0.900–0.900) | 40 |" in rb.page(episodes, "rooms")

@@ -1,0 +1,211 @@
+"""How much shorter a route better goal choices give when the future is known: the
+nearest-frontier explorer improved by rollout, with the simulator as its oracle.
+
+    python analysis/rollout_bound.py --family rooms --count 10 \
+        --out analysis/results/explorer/rollout_bound
+
+At every decision the rollout explorer tries each of the ``k`` nearest goals in a copy of the
+whole simulation (env, SLAM map, noise generators, explorer), drives the rest of the episode
+there with the nearest goal at every later decision, and takes the goal whose copy reached C
+on the shortest path (Bertsekas's rollout algorithm, with nearest frontier as its base
+policy). It sees the unseen part of the plan through the copies, which no explorer can: its
+path over nearest frontier's shows how much route one better choice at each decision holds,
+given perfect foresight. With ``k = 1`` it is nearest frontier, step for step.
+
+The protocol is the hand scores' (``analysis/hand_scores.py``): the unseen-plans benchmark's
+sensor and T, the first start, one episode, on the first ``count`` plans of the family's
+``val`` split. Writes ``episodes.csv`` (one row per ``k`` and plan: success, path, decisions,
+rollouts) and ``README.md`` (each ``k``'s path over nearest frontier's on the plans both
+mapped, with a paired bootstrap 95 % interval, read from ``episodes.csv``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from hand_scores import HandScore, ratio_interval
+
+from mapexplore.envs.decision import GoalExplorer
+
+
+class Scripted(GoalExplorer):
+    """A goal explorer that takes the goals of ``script`` first, then the nearest goal; or,
+    with ``hook`` set, asks it at each choice. ``before(env, td)``, when set, is called
+    before each step."""
+
+    script: list[int]
+    hook = before = None
+
+    def choose(self, cands) -> int:
+        self.decisions += 1
+        if self.hook is not None:
+            return self.hook(cands)
+        return self.script.pop(0) if self.script else 0
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "hook": None, "before": None}
+
+
+def drive(env, explorer: Scripted, td, steps: int):
+    """Step ``explorer`` in ``env`` from ``td`` until the episode ends (as the evaluation's
+    :func:`~mapexplore.evaluation.run_episode` does); returns ``(success, path_m)``."""
+    from mapexplore.envs.episode import episode_values
+
+    last = None
+    for _ in range(steps):
+        if explorer.before is not None:
+            explorer.before(env, td)
+        explorer(td)
+        if explorer.finished:
+            break
+        td = env.step(td)
+        last = td.get("next")
+        if last.get("done").any():
+            break
+        td = env.step_mdp(td)
+    if last is None:
+        return False, 0.0
+    totals = episode_values(last.get("episode"))
+    return bool(totals["success"]), float(totals["trajectory_length_m"])
+
+
+class Rollout:
+    """The rollout choice over the ``k`` nearest goals of ``explorer`` (module docstring)."""
+
+    def __init__(self, explorer: Scripted, k: int, steps: int) -> None:
+        self.explorer, self.k, self.steps, self.rollouts = explorer, int(k), int(steps), 0
+        explorer.hook, explorer.before = self.choose, self.before
+
+    def before(self, env, td) -> None:
+        """Keep the explorer as it is before this step; the env and ``td`` do not change
+        until the step, so they are copied only when a choice needs them."""
+        from mapexplore.run.training import dump_snapshot
+
+        self.env, self.td, self.made, self.snap = env, td, [], None
+        self.explorer_blob = dump_snapshot(self.explorer)
+
+    def choose(self, cands) -> int:
+        from mapexplore.run.training import dump_snapshot, load_snapshot
+
+        n, best, best_key = min(self.k, len(cands.goals)), 0, None
+        for j in range(n if n > 1 else 0):
+            if self.snap is None:
+                self.snap = dump_snapshot((self.env, self.td))
+            env, td = load_snapshot(self.snap)
+            explorer = load_snapshot(self.explorer_blob)
+            explorer.script = [*self.made, j]  # this step's earlier choices, then j
+            success, path = drive(env, explorer, td, self.steps)
+            self.rollouts += 1
+            if best_key is None or (not success, path) < best_key:
+                best, best_key = j, (not success, path)
+        self.made.append(best)
+        return best
+
+
+def make(cfg, params, plan: str):
+    """The control env on ``plan`` and a scripted nearest-goal explorer, seeded as the
+    evaluation seeds a test (:func:`~mapexplore.evaluation.evaluate_on`), and T + 1."""
+    from omegaconf import OmegaConf
+
+    from mapexplore.agents.goal_dqn import GoalDQNAgent
+    from mapexplore.evaluation import episode_steps
+    from mapexplore.floorplan.sources import open_source
+
+    c = OmegaConf.merge(cfg, {"env": {"floorplan": plan, "start": "first", "num_envs": None}})
+    c = OmegaConf.merge(c, {"episode": {"max_steps": episode_steps(c, open_source(plan).plan)}})
+    agent = type("Nearest", (), {"scorer": HandScore("nearest", 0.0, params.max_candidates)})()
+    seed = int(c.seed) + 10_000
+    env, explorer = GoalDQNAgent.test_env(c, params, agent, seed)
+    env.set_seed(seed)
+    explorer.__class__ = Scripted
+    explorer.script = []
+    return env, explorer, int(c.episode.max_steps) + 1
+
+
+def config():
+    """The unseen-plans benchmark's config with ``algo=goal_dqn``, and the algo's params."""
+    from hydra import compose, initialize_config_dir
+
+    from mapexplore.__main__ import CONFIG_PATH
+    from mapexplore.agents.goal_dqn import GoalDQNParams
+    from mapexplore.config import register_resolvers
+
+    register_resolvers()
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+        cfg = compose("config", overrides=["+experiment=unseen_plans", "algo=goal_dqn"])
+    return cfg, GoalDQNParams()
+
+
+def run(family: str, count: int, ks) -> pd.DataFrame:
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    torch.set_num_threads(1)
+    cfg, params = config()
+    rows = []
+    for i in range(count):
+        plan = f"gen:{family}/val/{i}"
+        for k in ks:
+            env, explorer, steps = make(cfg, params, plan)
+            chooser = Rollout(explorer, k, steps)
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                explorer.reset()
+                success, path = drive(env, explorer, env.reset(), steps)
+            rows.append({"k": k, "floorplan": plan, "success": int(success),
+                         "path_m": round(path, 4), "decisions": explorer.decisions,
+                         "rollouts": chooser.rollouts})  # fmt: skip
+            print(rows[-1], flush=True)
+    return pd.DataFrame(rows)
+
+
+def page(episodes: pd.DataFrame, family: str) -> str:
+    ref = episodes[episodes["k"] == 1].set_index("floorplan")
+    lines = [
+        f"# Rollout with foresight on `{family}` val plans",
+        "",
+        "Made by `analysis/rollout_bound.py` (see its docstring for the protocol); one episode",
+        f"per plan, {len(ref)} plans, so each interval is over plans. `k = 1` is nearest",
+        "frontier.",
+        "",
+        "| goals tried (k) | at C | path / nearest frontier's (95 % CI) | rollouts a plan |",
+        "| --- | --- | --- | --- |",
+    ]
+    for k, t in episodes.groupby("k"):
+        if k == 1:
+            continue
+        t = t.set_index("floorplan")
+        both = t.index[(t["success"] == 1) & (ref.loc[t.index, "success"] == 1)]
+        path, nearest = t.loc[both, "path_m"].to_numpy(), ref.loc[both, "path_m"].to_numpy()
+        r, lo, hi = ratio_interval(path, nearest)
+        lines.append(
+            f"| {k} | {int(t['success'].sum())}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f}) | "
+            f"{t['rollouts'].mean():.0f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", default="rooms")
+    parser.add_argument("--count", type=int, default=10)
+    parser.add_argument("--k", default="1,3", help="goals tried at a decision (comma-separated)")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--page-only", action="store_true", help="rebuild README.md only")
+    args = parser.parse_args(argv)
+    ks = sorted({int(k) for k in args.k.split(",")} | {1})
+    out = args.out / args.family
+    if not args.page_only:
+        out.mkdir(parents=True, exist_ok=True)
+        run(args.family, args.count, ks).to_csv(out / "episodes.csv", index=False)
+    (out / "README.md").write_text(page(pd.read_csv(out / "episodes.csv"), args.family))
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=3)
+    main()
