@@ -143,7 +143,8 @@ def config():
     return cfg, GoalDQNParams()
 
 
-def run(family: str, count: int, ks) -> pd.DataFrame:
+def run(family: str, count: int, ks, out: Path | None = None) -> pd.DataFrame:
+    """The episodes; each row is written to ``out`` (a CSV) as soon as it is made."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     torch.set_num_threads(1)
@@ -161,6 +162,8 @@ def run(family: str, count: int, ks) -> pd.DataFrame:
                          "path_m": round(path, 4), "decisions": explorer.decisions,
                          "rollouts": chooser.rollouts})  # fmt: skip
             print(rows[-1], flush=True)
+            if out is not None:
+                pd.DataFrame(rows).to_csv(out, index=False)
     return pd.DataFrame(rows)
 
 
@@ -202,7 +205,7 @@ def main(argv: list[str] | None = None) -> None:
     out = args.out / args.family
     if not args.page_only:
         out.mkdir(parents=True, exist_ok=True)
-        run(args.family, args.count, ks).to_csv(out / "episodes.csv", index=False)
+        run(args.family, args.count, ks, out / "episodes.csv")
     (out / "README.md").write_text(page(pd.read_csv(out / "episodes.csv"), args.family))
 
 
