@@ -143,16 +143,20 @@ def config():
     return cfg, GoalDQNParams()
 
 
-def run(family: str, count: int, ks, out: Path | None = None) -> pd.DataFrame:
-    """The episodes; each row is written to ``out`` (a CSV) as soon as it is made."""
+def run(family: str, count: int, ks, out: Path | None = None, done=None) -> pd.DataFrame:
+    """The episodes; each row is written to ``out`` (a CSV) as soon as it is made. The rows
+    of ``done`` (a frame of earlier rows) are kept, and their ``(k, plan)`` not run again."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     torch.set_num_threads(1)
     cfg, params = config()
-    rows = []
+    rows = [] if done is None else done.to_dict("records")
+    have = {(r["k"], r["floorplan"]) for r in rows}
     for i in range(count):
         plan = f"gen:{family}/val/{i}"
         for k in ks:
+            if (k, plan) in have:
+                continue
             env, explorer, steps = make(cfg, params, plan)
             chooser = Rollout(explorer, k, steps)
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -200,12 +204,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--k", default="1,3", help="goals tried at a decision (comma-separated)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--page-only", action="store_true", help="rebuild README.md only")
+    parser.add_argument(
+        "--resume", action="store_true", help="keep the rows of episodes.csv and run the rest"
+    )
     args = parser.parse_args(argv)
     ks = sorted({int(k) for k in args.k.split(",")} | {1})
     out = args.out / args.family
+    if args.resume and not (out / "episodes.csv").is_file():
+        parser.error(f"--resume keeps the rows of {out / 'episodes.csv'}, which does not exist")
     if not args.page_only:
         out.mkdir(parents=True, exist_ok=True)
-        run(args.family, args.count, ks, out / "episodes.csv")
+        done = pd.read_csv(out / "episodes.csv") if args.resume else None
+        run(args.family, args.count, ks, out / "episodes.csv", done)
     (out / "README.md").write_text(page(pd.read_csv(out / "episodes.csv"), args.family))
 
 
