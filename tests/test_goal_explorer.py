@@ -279,3 +279,26 @@ def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the
     rows = [(1, "a", 1, 10.0, 0), (1, "b", 1, 20.0, 0), (3, "a", 1, 9.0, 30), (3, "b", 0, 25.0, 50)]
     episodes = pd.DataFrame(rows, columns=["k", "floorplan", "success", "path_m", "rollouts"])
     assert "| 3 | 1/2 | 0.900 (0.900–0.900) | 40 |" in rb.page(episodes, "rooms")
+
+
+def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path, capsys):
+    """``--resume`` runs only the ``(k, plan)`` rows an episodes file lacks, and refuses a
+    folder without one."""
+    import importlib.util
+
+    import pandas as pd
+
+    spec = importlib.util.spec_from_file_location(
+        "rollout_bound", ROOT / "analysis" / "rollout_bound.py"
+    )
+    rb = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rb)
+    with pytest.raises(SystemExit):
+        rb.main(["--resume", "--out", str(tmp_path)])
+    assert "which does not exist" in capsys.readouterr().err
+    done = pd.DataFrame([{"k": 1, "floorplan": "gen:rooms/val/0", "success": 1, "path_m": 1.5,
+                          "decisions": 3, "rollouts": 0}])  # fmt: skip
+    out = tmp_path / "episodes.csv"
+    rows = rb.run("rooms", 1, [1], out, done)  # nothing left to run: no episode is driven
+    assert rows.to_dict("records") == done.to_dict("records")
+    assert not out.exists()
