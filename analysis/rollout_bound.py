@@ -177,11 +177,11 @@ def page(episodes: pd.DataFrame, family: str) -> str:
         f"# Rollout with foresight on `{family}` val plans",
         "",
         "Made by `analysis/rollout_bound.py` (see its docstring for the protocol); one episode",
-        f"per plan, {len(ref)} plans, so each interval is over plans. `k = 1` is nearest",
-        "frontier.",
+        "per plan, the first plans of the split in order, so each interval is over plans.",
+        "`k = 1` is nearest frontier; rollouts: the mean number of copies driven a plan.",
         "",
-        "| goals tried (k) | at C | path / nearest frontier's (95 % CI) | rollouts a plan |",
-        "| --- | --- | --- | --- |",
+        "| k (goals tried) | plans | at C | path / nearest frontier's (95 % CI) | rollouts |",
+        "| --- | --- | --- | --- | --- |",
     ]
     for k, t in episodes.groupby("k"):
         if k == 1:
@@ -191,8 +191,8 @@ def page(episodes: pd.DataFrame, family: str) -> str:
         path, nearest = t.loc[both, "path_m"].to_numpy(), ref.loc[both, "path_m"].to_numpy()
         r, lo, hi = ratio_interval(path, nearest)
         lines.append(
-            f"| {k} | {int(t['success'].sum())}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f}) | "
-            f"{t['rollouts'].mean():.0f} |"
+            f"| {k} | {len(t)} | {int(t['success'].sum())}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f})"
+            f" | {t['rollouts'].mean():.0f} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -278,7 +278,7 @@ def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the
     assert chooser.rollouts == 0 and again == (success, path)
     rows = [(1, "a", 1, 10.0, 0), (1, "b", 1, 20.0, 0), (3, "a", 1, 9.0, 30), (3, "b", 0, 25.0, 50)]
     episodes = pd.DataFrame(rows, columns=["k", "floorplan", "success", "path_m", "rollouts"])
-    assert "| 3 | 1/2 | 0.900 (0.900–0.900) | 40 |" in rb.page(episodes, "rooms")
+    assert "| 3 | 2 | 1/2 | 0.900 (0.900–0.900) | 40 |" in rb.page(episodes, "rooms")
 
 
 def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path, capsys):
