@@ -139,6 +139,13 @@ def ratio_interval(path: np.ndarray, ref: np.ndarray, draws: int = 2000, seed: i
     return path.sum() / ref.sum(), np.quantile(boot, 0.025), np.quantile(boot, 0.975)
 
 
+def paired_ratio(rows: pd.DataFrame, ref: pd.DataFrame):
+    """:func:`ratio_interval` of ``rows``' paths over ``ref``'s (both indexed by plan) on the
+    plans both reached C on."""
+    both = rows.index[(rows["success"] == 1) & (ref.loc[rows.index, "success"] == 1)]
+    return ratio_interval(rows.loc[both, "path_m"].to_numpy(), ref.loc[both, "path_m"].to_numpy())
+
+
 def page(episodes: pd.DataFrame, family: str) -> str:
     ref = episodes[episodes["score"] == "nearest"].set_index("floorplan")
     lines = [
@@ -152,9 +159,7 @@ def page(episodes: pd.DataFrame, family: str) -> str:
     ]
     for (score, weight), t in episodes.groupby(["score", "weight"], sort=False):
         t = t.set_index("floorplan")
-        both = t.index[(t["success"] == 1) & (ref.loc[t.index, "success"] == 1)]
-        path, nearest = t.loc[both, "path_m"].to_numpy(), ref.loc[both, "path_m"].to_numpy()
-        r, lo, hi = ratio_interval(path, nearest)
+        r, lo, hi = paired_ratio(t, ref)
         lines.append(
             f"| {score} | {weight:g} | {int(t['success'].sum())}/{len(t)} | "
             f"{r:.3f} ({lo:.3f}–{hi:.3f}) |"

@@ -30,7 +30,7 @@ import pandas as pd
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from hand_scores import HandScore, ratio_interval
+from hand_scores import HandScore, paired_ratio
 
 from mapexplore.envs.decision import GoalExplorer
 
@@ -187,9 +187,7 @@ def page(episodes: pd.DataFrame, family: str) -> str:
         if k == 1:
             continue
         t = t.set_index("floorplan")
-        both = t.index[(t["success"] == 1) & (ref.loc[t.index, "success"] == 1)]
-        path, nearest = t.loc[both, "path_m"].to_numpy(), ref.loc[both, "path_m"].to_numpy()
-        r, lo, hi = ratio_interval(path, nearest)
+        r, lo, hi = paired_ratio(t, ref)
         lines.append(
             f"| {k} | {len(t)} | {int(t['success'].sum())}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f})"
             f" | {t['rollouts'].mean():.0f} |"
