@@ -207,8 +207,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     ks = sorted({int(k) for k in args.k.split(",")} | {1})
     out = args.out / args.family
-    if args.resume and not (out / "episodes.csv").is_file():
-        parser.error(f"--resume keeps the rows of {out / 'episodes.csv'}, which does not exist")
+    if (args.resume or args.page_only) and not (out / "episodes.csv").is_file():
+        flag = "--resume" if args.resume else "--page-only"
+        parser.error(f"{flag} reads {out / 'episodes.csv'}, which does not exist")
     if not args.page_only:
         out.mkdir(parents=True, exist_ok=True)
         done = pd.read_csv(out / "episodes.csv") if args.resume else None

@@ -282,8 +282,8 @@ def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the
 
 
 def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path, capsys):
-    """``--resume`` runs only the ``(k, plan)`` rows an episodes file lacks, and refuses a
-    folder without one."""
+    """``--resume`` runs only the ``(k, plan)`` rows an episodes file lacks; it and
+    ``--page-only`` refuse a folder without one."""
     import importlib.util
 
     import pandas as pd
@@ -293,9 +293,12 @@ def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path
     )
     rb = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(rb)
-    with pytest.raises(SystemExit):
-        rb.main(["--resume", "--out", str(tmp_path)])
-    assert "which does not exist" in capsys.readouterr().err
+    for flag in ("--resume", "--page-only"):
+        with pytest.raises(SystemExit):
+            rb.main([flag, "--out", str(tmp_path)])
+        assert f"{flag} reads {tmp_path / 'rooms' / 'episodes.csv'}, which does not exist" in (
+            capsys.readouterr().err
+        )
     done = pd.DataFrame([{"k": 1, "floorplan": "gen:rooms/val/0", "success": 1, "path_m": 1.5,
                           "decisions": 3, "rollouts": 0}])  # fmt: skip
     out = tmp_path / "episodes.csv"
