@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pandas as pd
 import pytest
+import yaml
 from conftest import run_app
 from hydra import compose, initialize_config_dir
 
@@ -106,3 +108,70 @@ def test_a_test_on_plans_drawn_per_episode():
     assert names[0] != names[1]
     with pytest.raises(ConfigError, match=r"eval\.starts: 'hallway' on plans drawn per episode"):
         evaluate_on(cfg("env.floorplan=gen:rooms/val", "eval.starts=hallway"), FrontierSource())
+
+
+@pytest.mark.parametrize("board", ["unseen_plans", "builtin_plans"])
+def test_each_committed_board_is_what_its_episodes_give(board):
+    from mapexplore.analysis.leaderboard import leaderboard, load
+
+    folder = Path(__file__).parents[1] / "analysis" / "results" / board
+    table = leaderboard(load(folder))
+    pd.testing.assert_frame_equal(table, pd.read_csv(folder / "leaderboard.csv"), check_dtype=False)
+
+
+def _job(sweep: Path, name: str, algo: str, lengths: list[float], checkpoint: str | None = None):
+    """A benchmark job on three maze starts: paths ``lengths`` (None: C not reached)."""
+    job = sweep / name
+    (job / ".hydra").mkdir(parents=True)
+    config = {
+        "checkpoint": checkpoint,
+        "eval": {"generated_family": "rooms"},
+        "study": "unseen_plans",
+    }
+    (job / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
+    choices = {"hydra": {"runtime": {"choices": {"algo": algo}}}}
+    (job / ".hydra" / "hydra.yaml").write_text(yaml.safe_dump(choices))
+    rows, poses = [], []
+    for i, length in enumerate(lengths):
+        done = length is not None
+        drive, mapped = length or 9.0, 0.94 if done else 0.5
+        rows.append({"phase": "eval", "episode": i, "floorplan": "maze", "start": f"s{i}",
+                     "success": int(done), "trajectory_length_m": drive, "actions": 100,
+                     "map_completeness": mapped, "crash_steps": 0, "pose_error_m": 0.0,
+                     "end_reason": "success" if done else "timeout"})  # fmt: skip
+        for k in range(4):  # a straight drive of the episode's length
+            poses.append({"floorplan": "maze", "episode": i, "x": k * drive / 3, "y": 0.0,
+                          "map_completeness": mapped * k / 3})  # fmt: skip
+    pd.DataFrame(rows).to_csv(job / "episodes.csv", index=False)
+    pd.DataFrame(poses).to_csv(job / "eval_trajectories.csv", index=False)
+
+
+def test_a_board_grows_by_a_sweep_and_keeps_its_entrants(tmp_path):
+    from mapexplore.analysis.leaderboard import main, write
+    from mapexplore.errors import NoRunsError
+
+    first, second = tmp_path / "first", tmp_path / "second"
+    _job(first, "a", "nearest_frontier", [10.0, 12.0, 8.0])
+    _job(first, "b", "wall_follower", [20.0, None, 16.0])
+    _job(second, "c", "goal_dqn", [9.0, 12.0, 8.0], checkpoint="/w/goal_dqn_rooms_s0.pt")
+    _job(second, "d", "wall_follower", [15.0, 18.0, None])  # replaces the first sweep's
+    board = tmp_path / "board"
+    write(first, board)
+    assert (board / "episodes.csv").is_file() and (board / "coverage_rooms.csv").is_file()
+    main([str(second), str(board), "--out", str(board)])  # the board grows in place
+
+    table = pd.read_csv(board / "leaderboard.csv").set_index("entrant")
+    assert set(table.index) == {"nearest_frontier", "wall_follower", "checkpoint:goal_dqn_rooms_s0"}
+    assert table.loc["checkpoint:goal_dqn_rooms_s0", "path_ratio"] == pytest.approx(29 / 30)
+    assert table.loc["wall_follower", "path_ratio"] == pytest.approx(33 / 22)  # the new rows
+    assert table.loc["nearest_frontier", "plans"] == 3
+    lines = pd.read_csv(board / "coverage_rooms.csv")
+    kept = lines[lines.entrant == "nearest_frontier"]  # carried from the first build
+    assert kept.plans.iloc[0] == 3 and kept.completeness.max() == pytest.approx(0.94)
+    walls = lines[lines.entrant == "wall_follower"]
+    assert walls.distance_m.max() == pytest.approx(18.0)  # the second sweep's longest drive
+    assert len(pd.read_csv(board / "episodes.csv")) == 9
+    with pytest.raises(NoRunsError, match="in another sweep too"):
+        write([second, second], tmp_path / "twice")
+    with pytest.raises(SystemExit, match="not a leaderboard folder"):
+        main([str(tmp_path / "nowhere"), "--out", str(tmp_path / "x")])

@@ -1,8 +1,8 @@
-"""The unseen-plans leaderboard: ``python -m mapexplore.analysis.leaderboard SWEEP --out DIR``.
+"""The unseen-plans leaderboard: ``python -m mapexplore.analysis.leaderboard SWEEP... --out DIR``.
 
-Reads the jobs of an ``+experiment=unseen_plans`` sweep (one job per entrant and plan
-family), and writes into ``DIR`` (the analysis notebook does the same for every such sweep
-of its runs, into ``OUT/unseen_plans/``):
+Reads the jobs of ``+experiment=unseen_plans`` sweeps (one job per entrant and plan family),
+and writes into ``DIR`` (the analysis notebook does the same for every such sweep of its
+runs, into ``OUT/unseen_plans/``):
 
 * ``leaderboard.csv`` / ``.md``: per family and entrant, the plans, success at C, mean and
   median path length (m) and actions to C, completeness at T, crash steps and SLAM pose
@@ -12,7 +12,13 @@ of its runs, into ``OUT/unseen_plans/``):
 * ``failures.csv``: every episode that did not reach C, with its completeness and reason;
 * ``findings.md``: the same in sentences, numbers read from the two tables;
 * ``coverage_<family>.png``: mean completeness against distance driven;
-* ``worst_<entrant>_<family>.png``: a sheet of each entrant's eight worst plans.
+* ``worst_<entrant>_<family>.png``: a sheet of each entrant's eight worst plans;
+* ``episodes.csv`` (every test episode, with its entrant and family) and
+  ``coverage_<family>.csv`` (the curves of the figure): what the board was scored on.
+
+A board grows in pieces: a leaderboard folder given among the sweeps brings its entrants
+along (their episodes and curves), so a new entrant joins the board without the runs of the
+old ones. An entrant of a sweep replaces its copy in a folder.
 """
 
 from __future__ import annotations
@@ -64,8 +70,16 @@ def find_sweeps(*roots: Path) -> list[Path]:
     return sorted(found)
 
 
-def load(root: Path) -> pd.DataFrame:
-    """Every test episode of the sweep's jobs, with its entrant and family."""
+#: What a leaderboard folder keeps of its entrants (see the module docstring).
+EPISODES = "episodes.csv"
+
+
+def is_board(root: Path) -> bool:
+    """Whether ``root`` is a folder this module wrote (rather than a sweep)."""
+    return (Path(root) / "leaderboard.csv").is_file() and (Path(root) / EPISODES).is_file()
+
+
+def _load_sweep(root: Path) -> pd.DataFrame:
     frames = []
     for episodes in sorted(Path(root).glob("*/episodes.csv")):
         job = episodes.parent
@@ -76,7 +90,28 @@ def load(root: Path) -> pd.DataFrame:
         df = df[df["phase"] == "eval"].assign(entrant=entrant, family=family, job=job.name)
         frames.append(df)
     if not frames:
-        raise NoRunsError(f"{root}: no sweep jobs with episodes.csv")
+        raise NoRunsError(f"{root}: no sweep jobs with episodes.csv, and not a leaderboard folder")
+    return pd.concat(frames, ignore_index=True)
+
+
+def load(*roots: Path) -> pd.DataFrame:
+    """Every test episode of the sweeps' jobs and the folders' entrants, with its entrant
+    and family. ``source`` is where an episode came from: its sweep, whose job folders hold
+    the trajectories, or the leaderboard folder that kept it."""
+    if not roots:
+        raise NoRunsError("no sweeps or leaderboard folders given")
+    frames, have = [], set()
+    for root in sorted(roots, key=is_board):  # the sweeps first: theirs are the new rows
+        board = is_board(root)
+        df = (pd.read_csv(Path(root) / EPISODES) if board else _load_sweep(root)).assign(
+            source=str(root)
+        )
+        pairs = pd.Series(list(zip(df.entrant, df.family, strict=True)), index=df.index)
+        if not board and (twice := sorted(set(pairs) & have, key=str)):
+            raise NoRunsError(f"{root}: {twice[0][0]} on {twice[0][1]} is in another sweep too")
+        df = df[~pairs.isin(have)]
+        have |= set(pairs)
+        frames.append(df)
     return pd.concat(frames, ignore_index=True)
 
 
@@ -131,29 +166,54 @@ def failures(df: pd.DataFrame) -> pd.DataFrame:
     return df[df.success == 0][cols].sort_values(["family", "entrant", "map_completeness"])
 
 
-def coverage(root: Path, df: pd.DataFrame, family: str, out: Path, step: float = 0.5) -> Path:
-    """Mean completeness against distance driven, one line per entrant."""
+def curves(df: pd.DataFrame, family: str, step: float = 0.5) -> pd.DataFrame:
+    """Each entrant's mean completeness against distance driven on ``family``'s plans:
+    ``entrant``, ``plans``, ``distance_m``, ``completeness``. An entrant from a sweep is
+    read from its jobs' trajectories, one from a leaderboard folder from the curves kept
+    there; an entrant whose folder kept none has no curve."""
+    parts = []
+    for (entrant, source), g in df[df.family == family].groupby(["entrant", "source"]):
+        if is_board(Path(source)):
+            kept = Path(source) / f"coverage_{family}.csv"
+            if kept.is_file():
+                c = pd.read_csv(kept)
+                parts.append(c[c.entrant == entrant])
+            continue
+        eps = []
+        for job in sorted(set(g.job)):
+            t = pd.read_csv(Path(source) / job / "eval_trajectories.csv")
+            for _, ep in t.groupby(["floorplan", "episode"]):
+                d = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(ep.x), np.diff(ep.y)))])
+                eps.append((d, ep.map_completeness.to_numpy()))
+        grid = np.arange(0.0, max(d[-1] for d, _ in eps) + step, step)
+        # an episode's completeness stays at its last value once it has stopped
+        mean = np.mean([np.interp(grid, d, c, right=c[-1]) for d, c in eps], axis=0)
+        parts.append(pd.DataFrame({"entrant": entrant, "plans": len(eps),
+                                   "distance_m": grid, "completeness": mean}))  # fmt: skip
+    cols = ["entrant", "plans", "distance_m", "completeness"]
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+
+
+def coverage(df: pd.DataFrame, family: str, out: Path) -> Path:
+    """Mean completeness against distance driven, one line per entrant (the entrants
+    without a curve are named under the plot); the curves go to ``coverage_<family>.csv``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    lines = curves(df, family)
+    lines.to_csv(out / f"coverage_{family}.csv", index=False)
     fig, ax = plt.subplots(figsize=(6, 4))
-    for entrant, jobs in df[df.family == family].groupby("entrant").job:
-        curves = []
-        for job in sorted(set(jobs)):
-            t = pd.read_csv(Path(root) / job / "eval_trajectories.csv")
-            for _, ep in t.groupby(["floorplan", "episode"]):
-                d = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(ep.x), np.diff(ep.y)))])
-                curves.append((d, ep.map_completeness.to_numpy()))
-        grid = np.arange(0.0, max(d[-1] for d, _ in curves) + step, step)
-        # an episode's completeness stays at its last value once it has stopped
-        mean = np.mean([np.interp(grid, d, c, right=c[-1]) for d, c in curves], axis=0)
-        ax.plot(grid, mean, label=f"{entrant} ({len(curves)} plans)")
+    for entrant, c in lines.groupby("entrant", sort=True):
+        ax.plot(c.distance_m, c.completeness, label=f"{entrant} ({c.plans.iloc[0]} plans)")
+    missing = sorted(set(df[df.family == family].entrant) - set(lines.entrant))
     ax.set(xlabel="distance driven (m)", ylabel="mean map completeness",
            title=f"unseen {family} plans (test split)")  # fmt: skip
     ax.axhline(0.93, color="grey", ls=":", lw=1)
     ax.legend()
+    if missing:
+        fig.text(0.01, 0.01, "no trajectories kept: " + ", ".join(missing), fontsize=6)
     path = out / f"coverage_{family}.png"
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -209,10 +269,11 @@ def _markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write(root: Path, out: Path) -> pd.DataFrame:
-    """Everything of the module docstring, from sweep ``root`` into ``out``."""
+def write(roots: Path | list[Path], out: Path) -> pd.DataFrame:
+    """Everything of the module docstring, from sweeps and leaderboard folders ``roots``
+    into ``out`` (which may be one of them)."""
+    df = load(*([roots] if isinstance(roots, (str, Path)) else roots))
     out.mkdir(parents=True, exist_ok=True)
-    df = load(root)
     table = leaderboard(df)
     table.to_csv(out / "leaderboard.csv", index=False, quoting=csv.QUOTE_MINIMAL)
     (out / "leaderboard.md").write_text(_markdown(table))
@@ -220,9 +281,12 @@ def write(root: Path, out: Path) -> pd.DataFrame:
     fails.to_csv(out / "failures.csv", index=False)
     (out / "findings.md").write_text(findings(table, fails))
     for family in sorted(df.family.dropna().unique()):
-        coverage(root, df, family, out)
+        coverage(df, family, out)
         for entrant in sorted(df.entrant.unique()):
             worst_sheet(df, entrant, family, out)
+    first = ["family", "entrant", "job"]
+    df = df.drop(columns="source").sort_values(first, kind="stable")
+    df[first + [c for c in df.columns if c not in first]].to_csv(out / EPISODES, index=False)
     return table
 
 
@@ -232,11 +296,13 @@ def main(argv: list[str] | None = None) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("sweep", type=Path, help="the sweep directory of +experiment=unseen_plans")
+    parser.add_argument("sweeps", type=Path, nargs="+", metavar="SWEEP",
+                        help="sweep directories of +experiment=unseen_plans, or leaderboard "
+                        "folders whose entrants to keep")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
     try:
-        table = write(args.sweep, args.out)
+        table = write(args.sweeps, args.out)
     except NoRunsError as exc:
         sys.exit(f"error: {exc}")
     print(_markdown(table))
