@@ -104,8 +104,8 @@ def test_readme_results_come_from_the_results_files():
     assert checked == 8
 
 
-def _board_row(r) -> str:
-    """A README leaderboard row from a row of leaderboard.csv."""
+def _board_cells(r) -> dict[str, str]:
+    """A README leaderboard row's cells of one family, from a row of leaderboard.csv."""
     ratio = (
         "—"
         if pd.isna(r.path_ratio)
@@ -113,11 +113,22 @@ def _board_row(r) -> str:
     )
     path = "—" if pd.isna(r.mean_path_to_c_m) else f"{r.mean_path_to_c_m:.1f}"
     at = int(round(r.success_rate * r.plans))
-    return f"| {r.family} | `{r.entrant}` | {at}/{r.plans} | {path} | {ratio} |"
+    return {f"{r.family} at C": f"{at}/{r.plans}", f"{r.family} path (m)": path,
+            f"{r.family} ratio": ratio}  # fmt: skip
 
 
 def test_readme_leaderboard_comes_from_the_leaderboard():
     text = (ROOT / "README.md").read_text()
+    header = re.search(r"^\| entrant \|.* at C \|.*$", text, re.M)
+    assert header, "the README's leaderboard table"
+    columns = [c.strip() for c in header.group(0).strip("|").split("|")]
     board = pd.read_csv(ROOT / "analysis/results/unseen_plans/leaderboard.csv")
+    assert set(columns) == {"entrant"} | {k for r in board.itertuples() for k in _board_cells(r)}
     for r in board.itertuples():
-        assert _board_row(r) in text, _board_row(r)
+        row = re.search(rf"^\| `{re.escape(r.entrant)}` \|.*$", text, re.M)
+        assert row, r.entrant
+        cells = dict(
+            zip(columns, [c.strip() for c in row.group(0).strip("|").split("|")], strict=True)
+        )
+        for column, cell in _board_cells(r).items():
+            assert cells[column] == cell, (r.entrant, column, cells[column], cell)

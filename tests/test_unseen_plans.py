@@ -155,6 +155,8 @@ def test_a_board_grows_by_a_sweep_and_keeps_its_entrants(tmp_path):
     _job(first, "b", "wall_follower", [20.0, None, 16.0])
     _job(second, "c", "goal_dqn", [9.0, 12.0, 8.0], checkpoint="/w/goal_dqn_rooms_s0.pt")
     _job(second, "d", "wall_follower", [15.0, 18.0, None])  # replaces the first sweep's
+    _job(second, "e", "frontier", [1.0])  # still running: not on the board
+    (second / "e" / "job_status.json").write_text('{"status": "running"}')
     board = tmp_path / "board"
     write(first, board)
     assert (board / "episodes.csv").is_file() and (board / "coverage_rooms.csv").is_file()

@@ -33,6 +33,7 @@ import pandas as pd
 import yaml
 
 from mapexplore.errors import NoRunsError
+from mapexplore.sweeps import read_status
 
 REFERENCE = "nearest_frontier"
 BOOTSTRAP = 10_000
@@ -80,17 +81,22 @@ def is_board(root: Path) -> bool:
 
 
 def _load_sweep(root: Path) -> pd.DataFrame:
-    frames = []
+    frames, skipped = [], []
     for episodes in sorted(Path(root).glob("*/episodes.csv")):
         job = episodes.parent
         if not (job / ".hydra" / "hydra.yaml").is_file():
+            continue
+        if read_status(job).get("status", "completed") != "completed":
+            skipped.append(job.name)  # still running, killed or failed: not a whole entrant
             continue
         entrant, family = _entrant(job)
         df = pd.read_csv(episodes)
         df = df[df["phase"] == "eval"].assign(entrant=entrant, family=family, job=job.name)
         frames.append(df)
+    if skipped:
+        print(f"{root}: left out, not completed: {', '.join(skipped)}", file=sys.stderr)
     if not frames:
-        raise NoRunsError(f"{root}: no sweep jobs with episodes.csv, and not a leaderboard folder")
+        raise NoRunsError(f"{root}: no completed sweep jobs, and not a leaderboard folder")
     return pd.concat(frames, ignore_index=True)
 
 
