@@ -124,8 +124,9 @@ def test_readme_leaderboard_comes_from_the_leaderboard():
     columns = [c.strip() for c in header.group(0).strip("|").split("|")]
     board = pd.read_csv(ROOT / "analysis/results/unseen_plans/leaderboard.csv")
     assert set(columns) == {"entrant"} | {k for r in board.itertuples() for k in _board_cells(r)}
+    table = text[header.end() : text.find("\n\n", header.end())]
     for r in board.itertuples():
-        row = re.search(rf"^\| `{re.escape(r.entrant)}` \|.*$", text, re.M)
+        row = re.search(rf"^\| `{re.escape(r.entrant)}` \|.*$", table, re.M)
         assert row, r.entrant
         cells = dict(
             zip(columns, [c.strip() for c in row.group(0).strip("|").split("|")], strict=True)
