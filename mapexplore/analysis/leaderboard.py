@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import csv
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -218,10 +219,10 @@ def coverage(df: pd.DataFrame, family: str, out: Path) -> Path:
            title=f"unseen {family} plans (test split)")  # fmt: skip
     ax.axhline(0.93, color="grey", ls=":", lw=1)
     ax.legend()
-    if missing:
-        fig.text(0.01, 0.01, "no trajectories kept: " + ", ".join(missing), fontsize=6)
+    note = textwrap.fill("no trajectories kept: " + ", ".join(missing), 110) if missing else ""
+    fig.text(0.01, 0.01, note, fontsize=6, va="bottom")
     path = out / f"coverage_{family}.png"
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.035 * (note.count("\n") + 1) if note else 0, 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
