@@ -16,6 +16,7 @@ from torchrl.envs.utils import check_env_specs
 from mapexplore.agents.goal_dqn import GoalDQNAgent, GoalDQNParams
 from mapexplore.envs.decision import CANDIDATE_FEATURES, DecisionEnv
 from mapexplore.envs.episode import episode_field, episode_values
+from mapexplore.run.training import mean_path_at_c, score_test
 
 from conftest import ROOT  # isort: skip
 
@@ -129,7 +130,8 @@ def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path
     its first checkpoint it resumes to the end."""
     out = tmp_path / "run"
     env = {**os.environ, "MAPEXPLORE_KILL_AFTER_CHECKPOINT": "80"}
-    args = (*EXPLORER, "seed=0", "train.num_envs=2", "budget.max_steps=60", f"hydra.run.dir={out}")
+    args = (*EXPLORER, "seed=0", "train.num_envs=2", "budget.max_steps=60", "train.best_by=path",
+            f"hydra.run.dir={out}")  # fmt: skip
     killed = run_app(*args, env=env)
     assert killed.returncode == -9, killed.stderr[-3000:]
     done = run_app(*args)
@@ -144,11 +146,35 @@ def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path
     assert all(r["reward_path"] != "" for r in train)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["algo"] == "goal_dqn" and summary["frames"] == 160
+    # best.pt is the periodic test of the best score by path, over the kill and the resume
+    periodic = [r for r in tests if r["eval_set"] == "periodic"]
+    scores = {}
+    for r in periodic:
+        row = {k: float(r[k]) for k in ("trajectory_length_m", "map_completeness")}
+        scores.setdefault(int(r["env_steps"]), []).append({**row, "success": r["success"] == "1"})
+    assert len(scores) == 2
+    best = max(scores, key=lambda f: (score_test(scores[f], "path"), -f))
+    assert torch.load(out / "best.pt", weights_only=False)["frames"] == best
     ev = run_app("mode=eval", f"checkpoint={out / 'latest.pt'}", "env.floorplan=maze",
                  "budget=smoke", "budget.max_steps=200",
                  f"hydra.run.dir={tmp_path / 'ev'}")  # fmt: skip
     assert ev.returncode == 0, ev.stderr[-3000:]
     assert _rows(tmp_path / "ev")[0]["floorplan"] == "maze"
+
+
+def test_a_test_scores_by_completeness_or_by_episodes_at_c_then_the_shorter_path():
+    def row(success, path, completeness):
+        return {"success": success, "trajectory_length_m": path, "map_completeness": completeness}
+
+    two_long = [row(True, 30.0, 0.93), row(True, 10.0, 0.93)]
+    two_short = [row(True, 12.0, 0.93), row(True, 8.0, 0.94)]
+    one_short = [row(True, 5.0, 0.95), row(False, 90.0, 0.97)]
+    assert mean_path_at_c(two_long) == 20.0 and mean_path_at_c([row(False, 9.0, 0.5)]) is None
+    by_path = [score_test(rows, "path") for rows in (two_short, two_long, one_short)]
+    assert by_path[0] > by_path[1] > by_path[2]  # the most episodes at C, then the shorter path
+    assert score_test(two_short, "path") == pytest.approx(2 + 1 / 11)
+    assert score_test(one_short, "completeness") == pytest.approx(0.96)
+    assert score_test([], "path") == score_test([], "completeness") == -1.0
 
 
 def test_the_committed_explorer_maps_a_built_in_plan_without_training(tmp_path):

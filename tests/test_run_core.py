@@ -318,8 +318,8 @@ def test_identity_ignores_options_at_their_neutral_value():
 
 
 def test_the_default_run_keeps_its_identity_without_the_collection_and_map_options():
-    """The collector, val-plan and map-crop options at their defaults leave the identity of
-    a run recorded before they existed."""
+    """The collector, val-plan, best-test and map-crop options at their defaults leave the
+    identity of a run recorded before they existed."""
     import copy
 
     from hydra import compose, initialize_config_dir
@@ -330,7 +330,7 @@ def test_the_default_run_keeps_its_identity_without_the_collection_and_map_optio
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         today = OmegaConf.to_container(compose("config", overrides=["budget=smoke"]), resolve=True)
     older = copy.deepcopy(today)
-    for key in ("val_floorplan", "collector", "workers", "ray_init"):
+    for key in ("val_floorplan", "collector", "workers", "ray_init", "best_by"):
         del older["train"][key]
     del older["algo"]["map_side"]
     assert training_identity(today) == training_identity(older)

@@ -21,6 +21,7 @@ env:
 train:
   num_envs: 8
   val_floorplan: gen:rooms/val
+  best_by: path           # best.pt: the val test with the shortest mean path at C
 eval:
   gif: best
 hydra:

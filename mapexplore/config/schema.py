@@ -136,6 +136,9 @@ class TrainConfig:
     workers: int = ranged(2, at_least(1), "collector processes (train.collector=multi, ray)")
     #: ray.init keywords for train.collector=ray (e.g. address: auto for a running cluster)
     ray_init: Any = None
+    #: what makes a periodic test the best yet, kept as best.pt: its mean completeness, or
+    #: (path) the most episodes at C, then the shortest mean path of those
+    best_by: str = ranged("completeness", one_of("completeness", "path"))
 
 
 @dataclass

@@ -29,6 +29,7 @@ NEUTRAL: dict[str, Any] = {
     "train.collector": "single",
     "train.workers": 2,
     "train.ray_init": None,
+    "train.best_by": "completeness",
     "algo.map_side": 0,
     # goal_dqn's rescuer acts in tests only: it changes nothing a run learns
     "algo.rescue_steps": 100,

@@ -18,7 +18,7 @@ class RunState:
             and transfer tests run) or ``done``.
         frames: Training frames collected so far.
         episodes: Rows of ``episodes.csv`` per phase (``train``, ``eval``) so far.
-        best: Best mean completeness of a test so far (``best.pt``); -1 before the first.
+        best: Best test score so far (``best.pt``, ``train.best_by``); -1 before the first.
         next_eval: Frame count at which the next periodic test runs.
         recent: The last training episodes' rows (convergence check, progress bar).
         converged: The last ``budget.stop_after_successes`` training episodes all reached C.

@@ -71,6 +71,26 @@ RECURRENT_KEYS = (
 )
 
 
+def mean_path_at_c(rows: list[dict]) -> float | None:
+    """Mean path (m) of the test episodes that reached C; ``None`` when none did."""
+    paths = [r["trajectory_length_m"] for r in rows if r["success"]]
+    return float(np.mean(paths)) if paths else None
+
+
+def score_test(rows: list[dict], best_by: str) -> float:
+    """How good a test is, higher better (``train.best_by``); -1 for no rows.
+
+    ``completeness``: the mean completeness. ``path``: the number of episodes at C, then the
+    shorter mean path of those: ``n + 1 / (1 + path)``, so one more episode at C always wins.
+    """
+    if not rows:
+        return -1.0
+    if best_by == "completeness":
+        return float(mean_of(rows, "map_completeness"))
+    path = mean_path_at_c(rows)
+    return float(sum(bool(r["success"]) for r in rows) + (0.0 if path is None else 1 / (1 + path)))
+
+
 @dataclass
 class Parts:
     """The objects a training run is made of (see :func:`make_parts`)."""
@@ -475,18 +495,25 @@ class TrainingRun:
             p.eval_env.set_seed(self.seed + 20_000)
         result = evaluate(p.eval_policy, p.eval_env, episodes, "periodic", keep="none")
         rows = self.run.record_evaluation(result, self.writer, s.frames, gif="none")
-        score = mean_of(rows, "map_completeness")
-        score = -1.0 if score is None else score
+        completeness = mean_of(rows, "map_completeness")
+        completeness = -1.0 if completeness is None else completeness
         successes = sum(r["success"] for r in rows)
+        path = mean_path_at_c(rows)
         log_scalars(
             self.logger,
-            {"eval/map_completeness": score, "eval/success_rate": mean_of(rows, "success")},
+            {
+                "eval/map_completeness": completeness,
+                "eval/success_rate": mean_of(rows, "success"),
+                "eval/path_at_c_m": path,
+            },
             s.frames,
         )
         log.info(
-            "test at frame %d: completeness %.3f, %d of %d at C", s.frames, score, successes,
-            len(rows),
+            "test at frame %d: completeness %.3f, %d of %d at C, mean path at C %s",
+            s.frames, completeness, successes, len(rows),
+            "-" if path is None else f"{path:.2f} m",
         )  # fmt: skip
+        score = score_test(rows, str(self.cfg.train.best_by))
         if score > s.best:
             s.best = score
             self.run.save_checkpoint("best.pt", self._payload())
@@ -522,8 +549,11 @@ class TrainingRun:
         result = evaluate(p.eval_policy, p.eval_env, int(self.budget.eval_episodes),
                           "final", keep=keep)  # fmt: skip
         rows = self.run.record_evaluation(result, self.writer, self.state.frames, gif)
-        final = mean_of(rows, "map_completeness")
-        if final is not None and final > self.state.best:
+        # The final test draws other plans than the periodic ones: by path, it only stands in
+        # for a periodic test that never ran
+        best_by = str(self.cfg.train.best_by)
+        final = score_test(rows, best_by)
+        if final > self.state.best and (best_by == "completeness" or self.state.best < 0):
             self.run.save_checkpoint("best.pt", self._payload())
         return rows
 
