@@ -52,6 +52,25 @@ def reference(plan_name: str, run: Path) -> dict:
             "ref_path_m": round(ep["trajectory_length_m"], 4)}  # fmt: skip
 
 
+def best_frames(run: Path) -> int | None:
+    """The frame count of the run's ``best.pt`` (``None`` without one)."""
+    import torch
+
+    path = run / "best.pt"
+    return (
+        int(torch.load(path, weights_only=False, map_location="cpu")["frames"])
+        if path.is_file()
+        else None
+    )
+
+
+def val_ratios(tests: pd.DataFrame) -> dict[int, float]:
+    """Each periodic test's path over the reference's, on the plans both mapped."""
+    g = tests[(tests.eval_set == "periodic") & (tests.success == 1) & (tests.ref_success == 1)]
+    g = g.groupby("env_steps")
+    return (g.trajectory_length_m.sum() / g.ref_path_m.sum()).round(4).to_dict()
+
+
 def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     runs, tests, train = [], [], []
     for run in sorted(sweep.glob("seed=*")):
@@ -67,6 +86,7 @@ def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
         train.append(rows[rows.phase == "train"].assign(seed=seed))
         final = ev[ev.eval_set == "final"]
         both = final[(final.success == 1) & (final.ref_success == 1)]
+        best = best_frames(run)
         runs.append({
             "seed": seed,
             "frames": s["frames"],
@@ -79,13 +99,16 @@ def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
             "path_m": round(both.trajectory_length_m.mean(), 3),
             "ref_path_m": round(both.ref_path_m.mean(), 3),
             "path_ratio": round(both.trajectory_length_m.sum() / both.ref_path_m.sum(), 4),
+            "best_by": _config(run)["train"].get("best_by", "completeness"),
+            "best_frames": best,
+            "best_val_ratio": val_ratios(ev).get(best),
         })  # fmt: skip
     if not runs:
         raise SystemExit(f"{sweep}: no finished runs")
     return pd.DataFrame(runs), pd.concat(tests), pd.concat(train)
 
 
-def curves(tests: pd.DataFrame, train: pd.DataFrame, out: Path) -> Path:
+def curves(runs: pd.DataFrame, tests: pd.DataFrame, train: pd.DataFrame, out: Path) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -95,10 +118,12 @@ def curves(tests: pd.DataFrame, train: pd.DataFrame, out: Path) -> Path:
     for seed, g in train.groupby("seed"):
         a.plot(g.env_steps, g.success.rolling(20, min_periods=1).mean(), label=f"seed {seed}")
     a.set(xlabel="frames", ylabel="training episodes at C (last 20)", ylim=(0, 1.05))
-    for seed, g in tests[tests.eval_set == "periodic"].groupby("seed"):
-        ok = g[(g.success == 1) & (g.ref_success == 1)].groupby("env_steps")
-        ratio = ok.trajectory_length_m.sum() / ok.ref_path_m.sum()
-        b.plot(ratio.index, ratio.values, marker="o", label=f"seed {seed}")
+    bests = dict(zip(runs.seed, runs.best_frames, strict=True))
+    for seed, g in tests.groupby("seed"):
+        best, ratio = bests[seed], pd.Series(val_ratios(g)).sort_index()
+        (line,) = b.plot(ratio.index, ratio.values, marker="o", label=f"seed {seed}")
+        if best in ratio.index:  # best.pt's test
+            b.plot([best], [ratio[best]], marker="*", ms=16, color=line.get_color(), ls="none")
     b.axhline(1.0, color="grey", ls=":", lw=1)
     b.set(xlabel="frames", ylabel="val path / nearest frontier's (both at C)")
     for ax in (a, b):
@@ -130,7 +155,9 @@ def page(runs: pd.DataFrame, study: str, algo: str, budget: str) -> str:
         "made: [COMMANDS.md](COMMANDS.md)). Each trained on `gen:rooms/train` and was tested "
         "during and after training on `gen:rooms/val` plans from their first starts. The "
         "nearest-frontier explorer ran on the same plans with the same sensor and T. "
-        f"Mean path ratio to it on the final test's plans that both mapped: {spread}.",
+        f"Mean path ratio to it on the final test's plans that both mapped: {spread}. "
+        "`best_frames` is the periodic test kept as `best.pt` (by `best_by`; a star in the "
+        "curves), `best_val_ratio` that test's path ratio.",
         "",
         _md(runs),
         "",
@@ -152,7 +179,7 @@ def main(argv=None) -> None:
     keep = ["seed", "env_steps", "eval_set", "floorplan", "success", "map_completeness",
             "trajectory_length_m", "actions", "ref_success", "ref_path_m"]  # fmt: skip
     tests[keep].to_csv(args.out / "val_tests.csv", index=False)
-    curves(tests, train, args.out)
+    curves(runs, tests, train, args.out)
     config = _config(next(args.sweep.glob("seed=*")))
     text = page(runs, config["study"], config["algo"]["name"], config["budget"]["name"])
     (args.out / "README.md").write_text(text)

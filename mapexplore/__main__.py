@@ -153,13 +153,29 @@ def _schema_plus(argv: list[str]) -> list[str]:
             a[1:].split("=", 1)[0] in known else a for a in argv]  # fmt: skip
 
 
+#: What marks a value as more than a plain string in Hydra's override grammar.
+_GRAMMAR = set(",'\"[]{}()$\\")
+
+
+def _quote_paths(argv: list[str]) -> list[str]:
+    """``key=runs/.../seed=0/latest.pt`` → ``key='runs/.../seed=0/latest.pt'``: an ``=``
+    inside a plain value (a sweep job's folder) is quoted for Hydra, which refuses it bare."""
+    out = []
+    for arg in argv:
+        key, sep, value = arg.partition("=")
+        if sep and "=" in value and not _GRAMMAR & set(value) and not key.startswith("-"):
+            arg = f"{key}='{value}'"
+        out.append(arg)
+    return out
+
+
 def main() -> None:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     from mapexplore import sweeps
 
-    sys.argv[1:] = _schema_plus(sys.argv[1:])
+    sys.argv[1:] = _quote_paths(_schema_plus(sys.argv[1:]))
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its storage notices are noise
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")  # config errors reach the handler below
     try:

@@ -7,6 +7,7 @@ import json
 import os
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 from conftest import run_app
@@ -32,6 +33,16 @@ def cfg(*overrides):
 
 def _env(n, params: GoalDQNParams | None = None) -> DecisionEnv:
     return GoalDQNAgent.build_env(cfg(), params or GoalDQNParams(), 0, n, False)
+
+
+def _script(name: str):
+    """``analysis/NAME.py`` as a module."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "analysis" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def _rows(path) -> list[dict]:
@@ -127,8 +138,8 @@ def test_the_learned_choice_runs_at_the_control_level_like_the_frontier(tmp_path
 def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path):
     """A smoke run of ``+experiment=explorer`` (two robots, T = 60 steps, so that each ends
     episodes): train rows name train-split plans, test rows val-split plans; killed after
-    its first checkpoint it resumes to the end."""
-    out = tmp_path / "run"
+    its first checkpoint it resumes to the end. Its page names the test kept as best.pt."""
+    out = tmp_path / "sweep" / "seed=0"
     env = {**os.environ, "MAPEXPLORE_KILL_AFTER_CHECKPOINT": "80"}
     args = (*EXPLORER, "seed=0", "train.num_envs=2", "budget.max_steps=60", "train.best_by=path",
             f"hydra.run.dir={out}")  # fmt: skip
@@ -155,6 +166,11 @@ def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path
     assert len(scores) == 2
     best = max(scores, key=lambda f: (score_test(scores[f], "path"), -f))
     assert torch.load(out / "best.pt", weights_only=False)["frames"] == best
+    page = _script("build_explorer")
+    page.main([str(out.parent), "--out", str(tmp_path / "page")])
+    run = pd.read_csv(tmp_path / "page" / "runs.csv").iloc[0]
+    assert run.best_by == "path" and run.best_frames == best
+    assert (tmp_path / "page" / "curves.png").is_file()
     ev = run_app("mode=eval", f"checkpoint={out / 'latest.pt'}", "env.floorplan=maze",
                  "budget=smoke", "budget.max_steps=200",
                  f"hydra.run.dir={tmp_path / 'ev'}")  # fmt: skip
@@ -226,15 +242,8 @@ def test_a_goal_explorer_without_slots_is_one_line(tmp_path):
 def test_hand_scores_rank_by_path_and_their_page_reads_the_episodes():
     """``analysis/hand_scores.py``: weight 0 is the nearest goal; the page's ratios are those
     of the episodes file (on the plans both mapped)."""
-    import importlib.util
 
-    import pandas as pd
-
-    spec = importlib.util.spec_from_file_location(
-        "hand_scores", ROOT / "analysis" / "hand_scores.py"
-    )
-    hs = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(hs)
+    hs = _script("hand_scores")
     slots, width = 4, len(CANDIDATE_FEATURES)
     obs = torch.rand(slots, width)
     score = hs.HandScore("gain", 0.0, slots)(obs.reshape(1, -1))
@@ -251,13 +260,8 @@ def test_hand_scores_rank_by_path_and_their_page_reads_the_episodes():
 
 def test_hand_scores_only_refuses_unknown_scores_and_a_missing_episodes_file(tmp_path, capsys):
     """``--only`` names scores that exist, and replaces rows of an episodes file that does."""
-    import importlib.util
 
-    spec = importlib.util.spec_from_file_location(
-        "hand_scores", ROOT / "analysis" / "hand_scores.py"
-    )
-    hs = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(hs)
+    hs = _script("hand_scores")
     with pytest.raises(SystemExit):
         hs.main(["--only", "tuor", "--out", str(tmp_path)])
     err = capsys.readouterr().err
@@ -275,8 +279,6 @@ def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the
     the start drives the same route again; the page reads the episodes."""
     import importlib.util
     import sys
-
-    import pandas as pd
 
     from mapexplore.run.training import dump_snapshot, load_snapshot
 
@@ -310,15 +312,8 @@ def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the
 def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path, capsys):
     """``--resume`` runs only the ``(k, plan)`` rows an episodes file lacks; it and
     ``--page-only`` refuse a folder without one."""
-    import importlib.util
 
-    import pandas as pd
-
-    spec = importlib.util.spec_from_file_location(
-        "rollout_bound", ROOT / "analysis" / "rollout_bound.py"
-    )
-    rb = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rb)
+    rb = _script("rollout_bound")
     for flag in ("--resume", "--page-only"):
         with pytest.raises(SystemExit):
             rb.main([flag, "--out", str(tmp_path)])

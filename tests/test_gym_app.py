@@ -107,6 +107,16 @@ def test_main_job_bad_key_is_a_clear_error(tmp_path):
     assert "bad value in env.lidar" in proc.stderr + proc.stdout
 
 
+def test_a_path_with_an_equals_sign_is_quoted_for_hydra():
+    """A sweep job's folder (``seed=0``) in a path, as Hydra's grammar needs it; values with
+    grammar of their own (sweeps, quotes, lists) pass as they are."""
+    from mapexplore.__main__ import _quote_paths
+
+    args = ["checkpoint=runs/x/seed=0/latest.pt", "seed=0,1", "a='b=c'", "env.floorplan=maze",
+            "hydra.sweeper.params.seed=[0,1]", "-m"]  # fmt: skip
+    assert _quote_paths(args) == ["checkpoint='runs/x/seed=0/latest.pt'", *args[1:]]
+
+
 def test_paired_ratio_cancels_drift_between_pairs():
     from mapexplore.benchmark import paired_ratio
 
