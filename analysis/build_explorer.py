@@ -4,7 +4,7 @@ a results page.
     python analysis/build_explorer.py runs/sweeps/explorer/explorer_short \
         --out analysis/results/explorer/explorer_short
 
-Reads each run (``seed=*``) of an ``+experiment=explorer`` (or ``reactive``) sweep: its
+Reads each finished run (one a seed) of an ``+experiment=explorer`` (or ``reactive``) sweep: its
 ``summary.json`` and ``episodes.csv``. The periodic and final tests ran on held-out ``val``
 plans from their first starts; the nearest-frontier explorer is run here on the same plans,
 with the same sensor and T, as the reference. Writes ``runs.csv``, ``val_tests.csv`` (every
@@ -52,6 +52,15 @@ def reference(plan_name: str, run: Path) -> dict:
             "ref_path_m": round(ep["trajectory_length_m"], 4)}  # fmt: skip
 
 
+def finished_runs(sweep: Path) -> list[Path]:
+    """The sweep's jobs with a ``summary.json``, by seed (a job folder is named by its
+    overrides: ``seed=0``, or ``budget.eval_every=1000,seed=0``)."""
+    runs = [p.parent for p in sweep.glob("*/summary.json")]
+    if not runs:
+        raise SystemExit(f"{sweep}: no finished runs")
+    return sorted(runs, key=lambda run: int(_config(run)["seed"]))
+
+
 def best_frames(run: Path) -> int | None:
     """The frame count of the run's ``best.pt`` (``None`` without one)."""
     import torch
@@ -73,9 +82,7 @@ def val_ratios(tests: pd.DataFrame) -> dict[int, float]:
 
 def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     runs, tests, train = [], [], []
-    for run in sorted(sweep.glob("seed=*")):
-        if not (run / "summary.json").is_file():
-            continue
+    for run in finished_runs(sweep):
         s = json.loads((run / "summary.json").read_text())
         rows = pd.read_csv(run / "episodes.csv")
         seed = int(_config(run)["seed"])
@@ -103,8 +110,6 @@ def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
             "best_frames": best,
             "best_val_ratio": val_ratios(ev).get(best),
         })  # fmt: skip
-    if not runs:
-        raise SystemExit(f"{sweep}: no finished runs")
     return pd.DataFrame(runs), pd.concat(tests), pd.concat(train)
 
 
@@ -180,7 +185,7 @@ def main(argv=None) -> None:
             "trajectory_length_m", "actions", "ref_success", "ref_path_m"]  # fmt: skip
     tests[keep].to_csv(args.out / "val_tests.csv", index=False)
     curves(runs, tests, train, args.out)
-    config = _config(next(args.sweep.glob("seed=*")))
+    config = _config(finished_runs(args.sweep)[0])
     text = page(runs, config["study"], config["algo"]["name"], config["budget"]["name"])
     (args.out / "README.md").write_text(text)
     print((args.out / "README.md").read_text())
