@@ -118,6 +118,8 @@ def _board_cells(r) -> dict[str, str]:
 
 
 def test_readme_leaderboard_comes_from_the_leaderboard():
+    """Every row of the README's board is the leaderboard's, cell for cell; the baselines and
+    one row at least of each kind of entrant are there, and it says how many it leaves out."""
     text = (ROOT / "README.md").read_text()
     header = re.search(r"^\| entrant \|.* at C \|.*$", text, re.M)
     assert header, "the README's leaderboard table"
@@ -127,9 +129,14 @@ def test_readme_leaderboard_comes_from_the_leaderboard():
     needed = {k for k in cells_of_board if k.endswith((" at C", " ratio"))}
     assert needed <= set(columns) <= {"entrant"} | cells_of_board, columns
     table = text[header.end() : text.find("\n\n", header.end())]
-    for r in board.itertuples():
+    shown = set(re.findall(r"^\| `([^`]+)` \|", table, re.M))
+    assert shown <= set(board.entrant), shown - set(board.entrant)
+    kinds = {"nearest_frontier", "frontier", "wall_follower", "goal_dqn", "reactive", "ddpg"}
+    assert all(any(k in e for e in shown) for k in kinds), shown
+    left_out = len(set(board.entrant) - shown)
+    assert left_out == 0 or f"{left_out} more entrants" in text, left_out
+    for r in board[board.entrant.isin(shown)].itertuples():
         row = re.search(rf"^\| `{re.escape(r.entrant)}` \|.*$", table, re.M)
-        assert row, r.entrant
         cells = dict(
             zip(columns, [c.strip() for c in row.group(0).strip("|").split("|")], strict=True)
         )
