@@ -73,11 +73,20 @@ def best_frames(run: Path) -> int | None:
     )
 
 
+def _both(tests: pd.DataFrame) -> pd.DataFrame:
+    """The test episodes of plans that both the run and the reference mapped to C."""
+    return tests[(tests.success == 1) & (tests.ref_success == 1)]
+
+
+def _ratio(both: pd.DataFrame):
+    """Path over the reference's path (summed over plans; per group of a groupby)."""
+    return both.trajectory_length_m.sum() / both.ref_path_m.sum()
+
+
 def val_ratios(tests: pd.DataFrame) -> dict[int, float]:
     """Each periodic test's path over the reference's, on the plans both mapped."""
-    g = tests[(tests.eval_set == "periodic") & (tests.success == 1) & (tests.ref_success == 1)]
-    g = g.groupby("env_steps")
-    return (g.trajectory_length_m.sum() / g.ref_path_m.sum()).round(4).to_dict()
+    periodic = _both(tests[tests.eval_set == "periodic"]).groupby("env_steps")
+    return _ratio(periodic).round(4).to_dict()
 
 
 def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
@@ -85,14 +94,15 @@ def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     for run in finished_runs(sweep):
         s = json.loads((run / "summary.json").read_text())
         rows = pd.read_csv(run / "episodes.csv")
-        seed = int(_config(run)["seed"])
+        config = _config(run)
+        seed = int(config["seed"])
         ev = rows[rows.phase == "eval"].copy()
         ref = pd.DataFrame([reference(p, run) for p in ev.floorplan], index=ev.index)
         ev = pd.concat([ev, ref], axis=1).assign(seed=seed)
         tests.append(ev)
         train.append(rows[rows.phase == "train"].assign(seed=seed))
         final = ev[ev.eval_set == "final"]
-        both = final[(final.success == 1) & (final.ref_success == 1)]
+        both = _both(final)
         best = best_frames(run)
         runs.append({
             "seed": seed,
@@ -105,8 +115,8 @@ def load(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
             "ref_at_c": int(final.ref_success.sum()),
             "path_m": round(both.trajectory_length_m.mean(), 3),
             "ref_path_m": round(both.ref_path_m.mean(), 3),
-            "path_ratio": round(both.trajectory_length_m.sum() / both.ref_path_m.sum(), 4),
-            "best_by": _config(run)["train"].get("best_by", "completeness"),
+            "path_ratio": round(_ratio(both), 4),
+            "best_by": config["train"].get("best_by", "completeness"),
             "best_frames": best,
             "best_val_ratio": val_ratios(ev).get(best),
         })  # fmt: skip

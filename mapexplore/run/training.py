@@ -73,8 +73,7 @@ RECURRENT_KEYS = (
 
 def mean_path_at_c(rows: list[dict]) -> float | None:
     """Mean path (m) of the test episodes that reached C; ``None`` when none did."""
-    paths = [r["trajectory_length_m"] for r in rows if r["success"]]
-    return float(np.mean(paths)) if paths else None
+    return mean_of([r for r in rows if r["success"]], "trajectory_length_m")
 
 
 def score_test(rows: list[dict], best_by: str) -> float:
