@@ -107,6 +107,14 @@ def test_main_job_bad_key_is_a_clear_error(tmp_path):
     assert "bad value in env.lidar" in proc.stderr + proc.stdout
 
 
+def test_an_unknown_best_test_rule_is_a_clear_error(tmp_path):
+    proc = _app("train.best_by=fast", f"hydra.run.dir={tmp_path / 'run'}")
+    text = proc.stderr + proc.stdout
+    assert proc.returncode == 2 and "Traceback" not in text
+    assert "train.best_by='fast': must be one of completeness, path" in text
+    assert not (tmp_path / "run").exists()
+
+
 def test_a_path_with_an_equals_sign_is_quoted_for_hydra():
     """A sweep job's folder (``seed=0``) in a path, as Hydra's grammar needs it; values with
     grammar of their own (sweeps, quotes, lists) pass as they are."""
