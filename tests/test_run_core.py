@@ -192,6 +192,15 @@ def unfinished(tmp_path_factory):
     return out
 
 
+def test_an_unfinished_run_is_named_so_when_refused(tmp_path, unfinished):
+    import shutil
+
+    out = tmp_path / "run"
+    shutil.copytree(unfinished, out)
+    _refused(_app(out), "already holds an unfinished run", "resume=true")
+    assert not (out / "summary.json").exists()
+
+
 @pytest.mark.parametrize("damage", ["truncated", "empty", "directory", "no_replay", "weights"])
 def test_a_damaged_checkpoint_is_one_clear_message(tmp_path, unfinished, damage):
     import shutil

@@ -107,9 +107,9 @@ class RunDir:
             return self._start(kind, identity)
         finished = (self.path / "summary.json").is_file()
         if not resume:
-            what = "finished" if finished else "unfinished"
+            what = "a finished" if finished else "an unfinished"
             raise RunDirError(
-                f"{self.path} already holds a {what} run; resume=true continues it (with the "
+                f"{self.path} already holds {what} run; resume=true continues it (with the "
                 "same training config), or choose a new directory with hydra.run.dir=..."
             )
         theirs = self.recorded_identity()
