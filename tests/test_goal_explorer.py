@@ -326,3 +326,49 @@ def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path
     rows = rb.run("rooms", 1, [1], out, done)  # nothing left to run: no episode is driven
     assert rows.to_dict("records") == done.to_dict("records")
     assert not out.exists()
+
+
+def test_known_plan_route_sees_up_to_walls_and_range_and_tours_shortest_first(monkeypatch):
+    """``analysis/known_plan_route.py``: a viewpoint sees free cells within range and not
+    through a wall; the open tour is the shortest (brute force) on small sets and visits
+    every point on large ones; the page's ratios read the episodes, the shortest route a
+    plan included."""
+    import itertools
+    from types import SimpleNamespace
+
+    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
+    kpr = _script("known_plan_route")
+    free = np.zeros((40, 40), dtype=bool)
+    free[1:-1, 1:-1] = True
+    wall = ~free
+    wall[:, 20] = True
+    free[:, 20] = False
+    plan = SimpleNamespace(grid=SimpleNamespace(resolution=0.05), free_mask=free,
+                           wall_mask=wall, clearance=np.ones(free.shape))  # fmt: skip
+    views, vis = kpr.visibility(plan, spacing=0.25, margin=0.0, sensor_range=0.5)
+    i = int(np.flatnonzero((views[:, 0] == 10) & (views[:, 1] == 10))[0])
+    seen = vis[i].toarray().reshape(40, 40) > 0
+    assert seen[10, 15] and seen[10, 18] and seen[14, 14]
+    assert not seen[10, 25] and not seen[25, 10] and not seen[0, 10]  # wall, range, border
+    assert not (seen & ~free).any()
+    rng = np.random.default_rng(0)
+    for n in (2, 5, 7):
+        xy = rng.random((n, 2))
+        dist = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+        tour = kpr.open_tour(dist)
+
+        def length(t, dist=dist):
+            return sum(dist[a, b] for a, b in zip([0, *t[:-1]], t, strict=True))
+
+        best = min(itertools.permutations(range(1, n)), key=length)
+        assert sorted(tour) == list(range(1, n)) and np.isclose(length(tour), length(best))
+    xy = rng.random((20, 2))
+    dist = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+    assert sorted(kpr.open_tour(dist)) == list(range(1, 20))
+    rows = [("nearest", "a", 1, 10.0), ("nearest", "b", 1, 20.0), ("lam=1", "a", 1, 9.0),
+            ("lam=1", "b", 1, 20.0), ("tour=0.95", "a", 1, 11.0),
+            ("tour=0.95", "b", 1, 16.0)]  # fmt: skip
+    episodes = pd.DataFrame(rows, columns=["route", "floorplan", "success", "path_m"])
+    text = kpr.page(episodes, "rooms", 0.25, 20)
+    assert "| lam=1 | 2 | 2/2 | 0.967 (0.900–1.000) |" in text
+    assert "| shortest of these a plan | 2 | 2/2 | 0.833 (0.800–0.900) |" in text

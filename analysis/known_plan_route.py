@@ -1,0 +1,300 @@
+"""How short a route to C is when the whole plan is known in advance: a full-knowledge
+explorer against nearest frontier, in the same simulator.
+
+    python analysis/known_plan_route.py --family rooms --count 10 \
+        --out analysis/results/explorer/known_plan_route
+
+The known-plan explorer chooses among viewpoints, not frontiers: free cells on a lattice
+(``--spacing`` m) with room for the robot, each with the plan's free cells it sees within
+the lidar's range (360 rays cast on the true walls). At each choice a viewpoint's gain is
+the number of those cells the SLAM map does not know yet; it drives, with the frontier
+explorer's planner and pure pursuit on the *true* plan, to the viewpoint of the highest
+``gain / (path + lam)``, and chooses again on arrival, every ``planner_every`` steps, or
+when its goal's gain falls below ``--min-gain`` cells. It never drives to see what is
+there, so it sees the unseen plan, which no explorer can. Each ``lam`` is one route; the
+shortest of them on a plan is a route any explorer with the plan in hand could drive, so
+its path over nearest frontier's bounds how much any goal choice can save there, up to
+what this greedy choice misses.
+
+The protocol is the rollout bound's (``analysis/rollout_bound.py``): the unseen-plans
+benchmark's sensor and T, the first start, one episode, the first ``count`` plans of the
+family's ``val`` split, nearest frontier run beside it in the same script. Writes
+``episodes.csv`` (one row per route and plan) and ``README.md`` (each ``lam``'s path over
+nearest frontier's, and the shortest route's, with paired bootstrap 95 % intervals).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from hand_scores import paired_ratio
+from rollout_bound import Scripted, config, drive, make
+
+from mapexplore.agents.frontier import Candidates, FrontierExplorer, traversal_costs
+from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
+
+
+def visibility(plan, spacing: float, margin: float, sensor_range: float, rays: int = 360):
+    """Viewpoint cells ``(n, 2)`` on a lattice of ``spacing`` m with clearance ``margin``,
+    and a sparse ``(n, cells)`` matrix of the free cells each sees within ``sensor_range``
+    (rays stop at the first wall cell)."""
+    from scipy import sparse
+
+    res, free, wall = plan.grid.resolution, plan.free_mask, plan.wall_mask
+    h, w = free.shape
+    step = max(1, round(spacing / res))
+    ok = free & (plan.clearance >= margin)
+    rows, cols = np.nonzero(ok)
+    keep = (rows % step == 0) & (cols % step == 0)
+    views = np.stack([rows[keep], cols[keep]], axis=1)
+    angles = np.linspace(0.0, 2 * math.pi, rays, endpoint=False)
+    radii = np.arange(0.0, sensor_range, res / 2) / res  # in cells
+    dr = np.sin(angles)[:, None] * radii[None, :]
+    dc = np.cos(angles)[:, None] * radii[None, :]
+    data_rows, data_cols = [], []
+    for i, (r0, c0) in enumerate(views):
+        r = np.clip(np.round(r0 + dr).astype(int), 0, h - 1)
+        c = np.clip(np.round(c0 + dc).astype(int), 0, w - 1)
+        blocked = np.cumsum(wall[r, c], axis=1) > 0  # at and beyond the first wall cell
+        seen = ~blocked & free[r, c]
+        idx = np.unique(r[seen] * w + c[seen])
+        data_rows.append(np.full(len(idx), i))
+        data_cols.append(idx)
+    rr, cc = np.concatenate(data_rows), np.concatenate(data_cols)
+    vis = sparse.csr_matrix(
+        (np.ones(len(rr), dtype=np.float32), (rr, cc)), shape=(len(views), h * w)
+    )
+    return views, vis
+
+
+def open_tour(dist: np.ndarray) -> list[int]:
+    """The shortest path from point 0 through every other point of the distance matrix
+    ``dist`` (Held-Karp; nearest neighbour then 2-opt beyond 13 points), without 0."""
+    n = len(dist)
+    if n <= 1:
+        return []
+    if n <= 14:
+        best = {(1 << (j - 1), j): (dist[0, j], [j]) for j in range(1, n)}
+        for _ in range(2, n):
+            nxt = {}
+            for (mask, j), (cost, path) in best.items():
+                for m in range(1, n):
+                    if mask & (1 << (m - 1)):
+                        continue
+                    key, c = (mask | (1 << (m - 1)), m), cost + dist[j, m]
+                    if key not in nxt or c < nxt[key][0]:
+                        nxt[key] = (c, [*path, m])
+            best = nxt
+        return min(best.values())[1]
+    tour, left = [0], set(range(1, n))
+    while left:
+        tour.append(min(left, key=lambda m: dist[tour[-1], m]))
+        left.discard(tour[-1])
+    better = True
+    while better:
+        better = False
+        for i in range(1, n - 1):
+            for j in range(i + 1, n):
+                a, b, c = tour[i - 1], tour[i], tour[j]
+                d = tour[j + 1] if j + 1 < n else None
+                old = dist[a, b] + (dist[c, d] if d is not None else 0.0)
+                new = dist[a, c] + (dist[b, d] if d is not None else 0.0)
+                if new < old - 1e-9:
+                    tour[i : j + 1] = tour[i : j + 1][::-1]
+                    better = True
+    return tour[1:]
+
+
+class KnownPlan(Scripted):
+    """The known-plan explorer (module docstring): set ``plan``, ``lam``, ``spacing`` and
+    ``min_gain`` (cells) before the episode."""
+
+    def setup(self, plan, lam: float, spacing: float, min_gain: int) -> None:
+        p, self.tour = self.params, None
+        self.lam, self.min_gain = float(lam), int(min_gain)
+        self.views, self.vis = visibility(
+            plan, spacing, self.robot_radius + p.inflation_margin + 0.02, self.sensor_range
+        )
+        truth = np.where(plan.free_mask, FREE, UNKNOWN).astype(np.int8)
+        truth[plan.wall_mask] = OCCUPIED
+        self.cost, _ = traversal_costs(
+            truth, self.grid.resolution, self.robot_radius + p.inflation_margin,
+            p.wall_clearance, p.wall_cost,
+        )  # fmt: skip
+
+    def plan_tour(self, start_xy, cover: float) -> None:
+        """Switch to the tour route: a greedy set cover of viewpoints that sees ``cover``
+        of the free cells, in the order of the shortest open tour from ``start_xy``."""
+        from skimage.graph import MCP_Geometric
+
+        seen = np.zeros(self.vis.shape[1], dtype=np.float32)
+        total, chosen = self.vis.sum(axis=0).A1 > 0, []
+        while seen[total].mean() < cover:
+            k = int(np.argmax(self.vis @ (1.0 - seen)))
+            chosen.append(k)
+            seen = np.maximum(seen, self.vis[k].toarray().reshape(-1))
+        r0, c0 = self.grid.world_to_cell(*start_xy)
+        points = [(r0, c0)] + [tuple(self.views[k]) for k in chosen]
+        dist = np.zeros((len(points), len(points)))
+        for i, pt in enumerate(points):
+            d, _ = MCP_Geometric(self._open(*pt), fully_connected=True).find_costs([pt])
+            dist[i] = [d[q] for q in points]
+        dist = np.where(np.isfinite(dist), dist, 1e9)
+        self.tour = [chosen[i - 1] for i in open_tour(np.maximum(dist, dist.T))]
+
+    def _open(self, r0: int, c0: int) -> np.ndarray:
+        cost, rad = self.cost.copy(), 3  # let the robot leave the inflated band it may be in
+        near = cost[r0 - rad : r0 + rad + 1, c0 - rad : c0 + rad + 1]
+        near[~np.isfinite(near)] = 1.0 + self.params.wall_cost
+        return cost
+
+    def gains(self, ternary: np.ndarray) -> np.ndarray:
+        unknown = (ternary.reshape(-1) == UNKNOWN).astype(np.float32)
+        return np.asarray(self.vis @ unknown).reshape(-1)
+
+    def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
+        from skimage.graph import MCP_Geometric
+
+        gain = self.gains(ternary)
+        worth = gain >= self.min_gain
+        if not worth.any():
+            return None
+        r0, c0 = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
+        mcp = MCP_Geometric(self._open(r0, c0), fully_connected=True)
+        dist, _ = mcp.find_costs([(r0, c0)])
+        d = dist[self.views[:, 0], self.views[:, 1]] * self.grid.resolution
+        worth &= np.isfinite(d) & ~self._blacklisted(self._xy(self.views[:, 0], self.views[:, 1]))
+        if not worth.any():
+            return None
+        if self.tour is not None:  # the next stop of the tour that still shows enough
+            while self.tour and not worth[self.tour[0]]:
+                self.tour.pop(0)
+            if not self.tour:
+                self.tour = None  # the tour is done short of C: greedy from here
+        if self.tour is not None:
+            k = self.tour[0]
+        else:
+            k = int(np.argmax(np.where(worth, gain / (d + self.lam), -np.inf)))
+        goal = (int(self.views[k, 0]), int(self.views[k, 1]))
+        return Candidates([goal], np.array([d[k]]), np.array([d[k] / self.grid.resolution]),
+                          np.array([gain[k]]), mcp)  # fmt: skip
+
+    def choose(self, cands: Candidates) -> int:
+        self.decisions += 1
+        return 0
+
+    def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
+        if FrontierExplorer.due(self, ternary, pose, seen=False):
+            return True
+        goal = self._plan.goal
+        k = np.flatnonzero((self.views[:, 0] == goal[0]) & (self.views[:, 1] == goal[1]))
+        unknown = (ternary.reshape(-1) == UNKNOWN).astype(np.float32)
+        return float((self.vis[k[0]] @ unknown)[0]) < self.min_gain
+
+
+def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, out=None,
+        done=None):  # fmt: skip
+    """The episodes: nearest frontier (``lam`` empty) and one known-plan route per ``lam``
+    on each plan; each row is written to ``out`` as soon as it is made."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from mapexplore.floorplan.sources import open_source
+
+    torch.set_num_threads(1)
+    cfg, params = config()
+    rows = [] if done is None else done.to_dict("records")
+    have = {(str(r["route"]), r["floorplan"]) for r in rows}
+    for i in range(count):
+        plan_name = f"gen:{family}/val/{i}"
+        for lam in [None, *lams, *(f"tour={c:g}" for c in covers)]:
+            route = "nearest" if lam is None else lam if isinstance(lam, str) else f"lam={lam:g}"
+            if (route, plan_name) in have:
+                continue
+            env, explorer, steps = make(cfg, params, plan_name)
+            if lam is not None:
+                explorer.__class__ = KnownPlan
+                greedy = 1.0 if isinstance(lam, str) else lam
+                explorer.setup(open_source(plan_name).plan.in_frame(explorer.grid), greedy,
+                               spacing, min_gain)  # fmt: skip
+            td = env.reset()
+            if isinstance(lam, str):
+                explorer.plan_tour(td.get("slam_pose")[:2].tolist(), float(lam.split("=")[1]))
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                explorer.reset()
+                success, path = drive(env, explorer, td, steps)
+            rows.append({"route": route, "floorplan": plan_name, "success": int(success),
+                         "path_m": round(path, 4), "decisions": explorer.decisions})  # fmt: skip
+            print(rows[-1], flush=True)
+            if out is not None:
+                pd.DataFrame(rows).to_csv(out, index=False)
+    return pd.DataFrame(rows)
+
+
+def shortest(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Per plan, the known-plan route of shortest path among those at C."""
+    known = episodes[(episodes["route"] != "nearest") & (episodes["success"] == 1)]
+    return known.loc[known.groupby("floorplan")["path_m"].idxmin()].set_index("floorplan")
+
+
+def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int) -> str:
+    ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
+    lines = [
+        f"# A known-plan route on `{family}` val plans",
+        "",
+        "Made by `analysis/known_plan_route.py` (see its docstring for the protocol); one",
+        "episode per plan and route, the first plans of the split in order, so each interval",
+        f"is over plans. Viewpoints every {spacing:g} m; a goal is kept while it would show",
+        f"at least {min_gain} unknown cells. Nearest frontier reached C on "
+        f"{int(ref['success'].sum())}/{len(ref)}.",
+        "",
+        "| route | plans | at C | path / nearest frontier's (95 % CI) |",
+        "| --- | --- | --- | --- |",
+    ]
+    groups = [(r, t.set_index("floorplan")) for r, t in episodes.groupby("route") if r != "nearest"]
+    groups.append(("shortest of these a plan", shortest(episodes)))
+    for route, t in groups:
+        at_c = t[t["success"] == 1]
+        r, lo, hi = paired_ratio(t, ref)
+        lines.append(f"| {route} | {len(t)} | {len(at_c)}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f}) |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", default="rooms")
+    parser.add_argument("--count", type=int, default=10)
+    parser.add_argument("--lam", default="0.5,2,8", help="the routes' lam (m, comma-separated)")
+    parser.add_argument("--tour", default="0.95,0.99", help="the tours' cover (comma-separated)")
+    parser.add_argument("--spacing", type=float, default=0.25)
+    parser.add_argument("--min-gain", type=int, default=20)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--page-only", action="store_true", help="rebuild README.md only")
+    parser.add_argument(
+        "--resume", action="store_true", help="keep the rows of episodes.csv and run the rest"
+    )
+    args = parser.parse_args(argv)
+    lams = [float(v) for v in args.lam.split(",")]
+    covers = [float(v) for v in args.tour.split(",")] if args.tour else []
+    out = args.out / args.family
+    if (args.resume or args.page_only) and not (out / "episodes.csv").is_file():
+        flag = "--resume" if args.resume else "--page-only"
+        parser.error(f"{flag} reads {out / 'episodes.csv'}, which does not exist")
+    if not args.page_only:
+        out.mkdir(parents=True, exist_ok=True)
+        done = pd.read_csv(out / "episodes.csv") if args.resume else None
+        csv = out / "episodes.csv"
+        run(args.family, args.count, lams, covers, args.spacing, args.min_gain, csv, done)
+    page_text = page(pd.read_csv(out / "episodes.csv"), args.family, args.spacing, args.min_gain)
+    (out / "README.md").write_text(page_text)
+
+
+if __name__ == "__main__":
+    main()
