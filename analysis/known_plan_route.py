@@ -244,6 +244,13 @@ def shortest(episodes: pd.DataFrame) -> pd.DataFrame:
     return known.loc[known.groupby("floorplan")["path_m"].idxmin()].set_index("floorplan")
 
 
+def routes(episodes: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
+    """Each known-plan route's rows by plan, then the shortest of them a plan."""
+    known = episodes[episodes["route"] != "nearest"]
+    groups = [(r, t.set_index("floorplan")) for r, t in known.groupby("route")]
+    return [*groups, ("shortest of these a plan", shortest(episodes))]
+
+
 def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int) -> str:
     ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
     lines = [
@@ -258,13 +265,40 @@ def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int) -> 
         "| route | plans | at C | path / nearest frontier's (95 % CI) |",
         "| --- | --- | --- | --- |",
     ]
-    groups = [(r, t.set_index("floorplan")) for r, t in episodes.groupby("route") if r != "nearest"]
-    groups.append(("shortest of these a plan", shortest(episodes)))
-    for route, t in groups:
+    for route, t in routes(episodes):
         at_c = t[t["success"] == 1]
         r, lo, hi = paired_ratio(t, ref)
         lines.append(f"| {route} | {len(t)} | {len(at_c)}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f}) |")
     return "\n".join(lines) + "\n"
+
+
+def figure(episodes: pd.DataFrame, family: str, path: Path) -> None:
+    """Each route's path over nearest frontier's, plan by plan (plans at C on both), with
+    the ratio of the sums the page gives as a bar."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
+    groups = routes(episodes)
+    fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(groups), 3.6))
+    for i, (_, t) in enumerate(groups):
+        both = t.index[(t["success"] == 1) & (ref.loc[t.index, "success"] == 1)]
+        ratio = t.loc[both, "path_m"] / ref.loc[both, "path_m"]
+        jitter = np.linspace(-0.2, 0.2, len(ratio)) if len(ratio) > 1 else [0.0]
+        ax.scatter(i + np.asarray(jitter), ratio, s=12, alpha=0.7)
+        r, lo, hi = paired_ratio(t, ref)
+        ax.errorbar(i, r, yerr=[[r - lo], [hi - r]], fmt="_", color="black", ms=20, capsize=4)
+    ax.axhline(1.0, color="grey", lw=0.8)
+    ax.axhline(0.9, color="grey", lw=0.8, ls="--")
+    labels = [g[0].replace(" of these a plan", "") for g in groups]
+    ax.set_xticks(range(len(groups)), labels, rotation=30, ha="right")
+    ax.set_ylabel("path / nearest frontier's")
+    ax.set_title(f"known-plan routes on {family} val plans")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -293,6 +327,9 @@ def main(argv: list[str] | None = None) -> None:
         csv = out / "episodes.csv"
         run(args.family, args.count, lams, covers, args.spacing, args.min_gain, csv, done)
     page_text = page(pd.read_csv(out / "episodes.csv"), args.family, args.spacing, args.min_gain)
+    episodes = pd.read_csv(out / "episodes.csv")
+    figure(episodes, args.family, out / "ratios.png")
+    page_text += "\n![each plan's ratio, and the ratio of sums with its interval](ratios.png)\n"
     (out / "README.md").write_text(page_text)
 
 

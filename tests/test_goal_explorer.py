@@ -328,7 +328,9 @@ def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path
     assert not out.exists()
 
 
-def test_known_plan_route_sees_up_to_walls_and_range_and_tours_shortest_first(monkeypatch):
+def test_known_plan_route_sees_up_to_walls_and_range_and_tours_shortest_first(
+    monkeypatch, tmp_path
+):
     """``analysis/known_plan_route.py``: a viewpoint sees free cells within range and not
     through a wall; the open tour is the shortest (brute force) on small sets and visits
     every point on large ones; the page's ratios read the episodes, the shortest route a
@@ -372,3 +374,7 @@ def test_known_plan_route_sees_up_to_walls_and_range_and_tours_shortest_first(mo
     text = kpr.page(episodes, "rooms", 0.25, 20)
     assert "| lam=1 | 2 | 2/2 | 0.967 (0.900–1.000) |" in text
     assert "| shortest of these a plan | 2 | 2/2 | 0.833 (0.800–0.900) |" in text
+    kpr.figure(episodes, "rooms", tmp_path / "ratios.png")
+    from PIL import Image
+
+    assert Image.open(tmp_path / "ratios.png").size[0] > 400
