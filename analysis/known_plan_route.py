@@ -1,26 +1,32 @@
-"""How short a route to C is when the whole plan is known in advance: a full-knowledge
-explorer against nearest frontier, in the same simulator.
+"""How short a route to C is when the whole plan is known in advance: explorers that plan
+on the true plan, against nearest frontier, in the same simulator.
 
-    python analysis/known_plan_route.py --family rooms --count 10 \
+    python analysis/known_plan_route.py --family rooms --count 20 \
         --out analysis/results/explorer/known_plan_route
 
-The known-plan explorer chooses among viewpoints, not frontiers: free cells on a lattice
+The known-plan explorers choose among viewpoints, not frontiers: free cells on a lattice
 (``--spacing`` m) with room for the robot, each with the plan's free cells it sees within
-the lidar's range (360 rays cast on the true walls). At each choice a viewpoint's gain is
-the number of those cells the SLAM map does not know yet; it drives, with the frontier
-explorer's planner and pure pursuit on the *true* plan, to the viewpoint of the highest
-``gain / (path + lam)``, and chooses again on arrival, every ``planner_every`` steps, or
-when its goal's gain falls below ``--min-gain`` cells. It never drives to see what is
-there, so it sees the unseen plan, which no explorer can. Each ``lam`` is one route; the
-shortest of them on a plan is a route any explorer with the plan in hand could drive, so
-its path over nearest frontier's bounds how much any goal choice can save there, up to
-what this greedy choice misses.
+the lidar's range (360 rays cast on the true walls). A viewpoint's gain is the number of
+those cells the SLAM map does not know yet. They drive with the frontier explorer's
+planner and pure pursuit, on paths planned on the true plan, and choose again on arrival,
+every ``planner_every`` steps, or when the goal's gain falls below ``--min-gain`` cells.
+
+* ``lam=L`` (greedy): the viewpoint of the highest ``gain / (path + L)``.
+* ``tour=F``: a greedy set cover of viewpoints that sees a share ``F`` of the free cells,
+  visited in the order of the shortest open tour from the start (Held-Karp up to 13 stops,
+  nearest neighbour and 2-opt beyond); stops that no longer show ``--min-gain`` cells are
+  skipped, and greedy (``L = 1``) takes over if the tour ends short of C.
+
+They see the unseen plan, which no explorer can. Each is a route a planner with the plan
+in hand can drive, so the shortest of them a plan shows at least how much a choice of
+goals can save there; a better planner may find shorter ones.
 
 The protocol is the rollout bound's (``analysis/rollout_bound.py``): the unseen-plans
 benchmark's sensor and T, the first start, one episode, the first ``count`` plans of the
-family's ``val`` split, nearest frontier run beside it in the same script. Writes
-``episodes.csv`` (one row per route and plan) and ``README.md`` (each ``lam``'s path over
-nearest frontier's, and the shortest route's, with paired bootstrap 95 % intervals).
+family's ``val`` split, nearest frontier run beside them in the same script. Writes
+``episodes.csv`` (one row per route and plan), ``ratios.png`` and ``README.md`` (each
+route's path over nearest frontier's, and the shortest route's a plan, with paired
+bootstrap 95 % intervals).
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hand_scores import paired_ratio
-from rollout_bound import Scripted, config, drive, make
+from rollout_bound import Scripted, add_output_args, config, drive, make, output
 
 from mapexplore.agents.frontier import Candidates, FrontierExplorer, traversal_costs
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
@@ -304,30 +310,25 @@ def figure(episodes: pd.DataFrame, family: str, path: Path) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--family", default="rooms")
-    parser.add_argument("--count", type=int, default=10)
-    parser.add_argument("--lam", default="0.5,2,8", help="the routes' lam (m, comma-separated)")
-    parser.add_argument("--tour", default="0.95,0.99", help="the tours' cover (comma-separated)")
+    parser.add_argument("--count", type=int, default=20)
+    parser.add_argument(
+        "--lam", default="0.25,0.5,1,2,4,8", help="the greedy routes' lam (m, comma-separated)"
+    )
+    parser.add_argument(
+        "--tour", default="0.85,0.9,0.95", help="the tours' cover (comma-separated)"
+    )
     parser.add_argument("--spacing", type=float, default=0.25)
     parser.add_argument("--min-gain", type=int, default=20)
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--page-only", action="store_true", help="rebuild README.md only")
-    parser.add_argument(
-        "--resume", action="store_true", help="keep the rows of episodes.csv and run the rest"
-    )
+    add_output_args(parser)
     args = parser.parse_args(argv)
     lams = [float(v) for v in args.lam.split(",")]
     covers = [float(v) for v in args.tour.split(",")] if args.tour else []
-    out = args.out / args.family
-    if (args.resume or args.page_only) and not (out / "episodes.csv").is_file():
-        flag = "--resume" if args.resume else "--page-only"
-        parser.error(f"{flag} reads {out / 'episodes.csv'}, which does not exist")
+    out, done = output(parser, args)
     if not args.page_only:
-        out.mkdir(parents=True, exist_ok=True)
-        done = pd.read_csv(out / "episodes.csv") if args.resume else None
         csv = out / "episodes.csv"
         run(args.family, args.count, lams, covers, args.spacing, args.min_gain, csv, done)
-    page_text = page(pd.read_csv(out / "episodes.csv"), args.family, args.spacing, args.min_gain)
     episodes = pd.read_csv(out / "episodes.csv")
+    page_text = page(episodes, args.family, args.spacing, args.min_gain)
     figure(episodes, args.family, out / "ratios.png")
     page_text += "\n![each plan's ratio, and the ratio of sums with its interval](ratios.png)\n"
     (out / "README.md").write_text(page_text)

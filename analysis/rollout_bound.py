@@ -194,25 +194,38 @@ def page(episodes: pd.DataFrame, family: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--family", default="rooms")
-    parser.add_argument("--count", type=int, default=10)
-    parser.add_argument("--k", default="1,3", help="goals tried at a decision (comma-separated)")
+def add_output_args(parser: argparse.ArgumentParser) -> None:
+    """``--out``, ``--page-only`` and ``--resume``, for a script that writes
+    ``OUT/FAMILY/episodes.csv`` row by row and a page from it."""
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--page-only", action="store_true", help="rebuild README.md only")
     parser.add_argument(
         "--resume", action="store_true", help="keep the rows of episodes.csv and run the rest"
     )
-    args = parser.parse_args(argv)
-    ks = sorted({int(k) for k in args.k.split(",")} | {1})
+
+
+def output(parser: argparse.ArgumentParser, args) -> tuple[Path, pd.DataFrame | None]:
+    """The family's folder (made unless ``--page-only``) and, with ``--resume``, the rows it
+    holds; a parser error when ``--resume`` or ``--page-only`` finds no episodes file."""
     out = args.out / args.family
     if (args.resume or args.page_only) and not (out / "episodes.csv").is_file():
         flag = "--resume" if args.resume else "--page-only"
         parser.error(f"{flag} reads {out / 'episodes.csv'}, which does not exist")
     if not args.page_only:
         out.mkdir(parents=True, exist_ok=True)
-        done = pd.read_csv(out / "episodes.csv") if args.resume else None
+    return out, pd.read_csv(out / "episodes.csv") if args.resume else None
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", default="rooms")
+    parser.add_argument("--count", type=int, default=10)
+    parser.add_argument("--k", default="1,3", help="goals tried at a decision (comma-separated)")
+    add_output_args(parser)
+    args = parser.parse_args(argv)
+    ks = sorted({int(k) for k in args.k.split(",")} | {1})
+    out, done = output(parser, args)
+    if not args.page_only:
         run(args.family, args.count, ks, out / "episodes.csv", done)
     (out / "README.md").write_text(page(pd.read_csv(out / "episodes.csv"), args.family))
 
