@@ -273,8 +273,21 @@ def worker_collector(cfg: DictConfig, p: Parts, seed: int, kw: dict):
     except ImportError as exc:
         raise ConfigError("train.collector=ray needs Ray: pip install 'mapexplore[ray]'") from exc
     init = OmegaConf.to_container(cfg.train.ray_init) if cfg.train.ray_init else {}
+    _patient_ray_weight_sync()
     return RayCollector(fns, p.agent.explore, num_collectors=workers, sync=True,
                         ray_init_config=init, **kw)  # fmt: skip
+
+
+def _patient_ray_weight_sync(seconds: float = 600.0) -> None:
+    """Give the Ray actors ``seconds`` to join the weights' process group. TorchRL 0.15
+    waits 60 s (``torchrl.weight_update._ray._DIST_TIMEOUT``, whatever timeout its
+    sender is given), which actors starting on a busy machine overrun."""
+    from datetime import timedelta
+
+    import torchrl.weight_update._ray as ray_sync
+
+    if hasattr(ray_sync, "_DIST_TIMEOUT"):
+        ray_sync._DIST_TIMEOUT = max(ray_sync._DIST_TIMEOUT, timedelta(seconds=seconds))
 
 
 def rng_state() -> dict:
