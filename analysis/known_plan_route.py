@@ -83,7 +83,7 @@ def visibility(plan, spacing: float, margin: float, sensor_range: float, rays: i
 
 def open_tour(dist: np.ndarray) -> list[int]:
     """The shortest path from point 0 through every other point of the distance matrix
-    ``dist`` (Held-Karp; nearest neighbour then 2-opt beyond 13 points), without 0."""
+    ``dist`` (Held-Karp; nearest neighbour then 2-opt beyond 13 stops), without 0."""
     n = len(dist)
     if n <= 1:
         return []
@@ -189,6 +189,7 @@ class KnownPlan(Scripted):
             k = self.tour[0]
         else:
             k = int(np.argmax(np.where(worth, gain / (d + self.lam), -np.inf)))
+        self.goal_view = k
         goal = (int(self.views[k, 0]), int(self.views[k, 1]))
         return Candidates([goal], np.array([d[k]]), np.array([d[k] / self.grid.resolution]),
                           np.array([gain[k]]), mcp)  # fmt: skip
@@ -200,16 +201,15 @@ class KnownPlan(Scripted):
     def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
         if FrontierExplorer.due(self, ternary, pose, seen=False):
             return True
-        goal = self._plan.goal
-        k = np.flatnonzero((self.views[:, 0] == goal[0]) & (self.views[:, 1] == goal[1]))
         unknown = (ternary.reshape(-1) == UNKNOWN).astype(np.float32)
-        return float((self.vis[k[0]] @ unknown)[0]) < self.min_gain
+        return float((self.vis[self.goal_view] @ unknown)[0]) < self.min_gain
 
 
 def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, out=None,
         done=None):  # fmt: skip
-    """The episodes: nearest frontier (``lam`` empty) and one known-plan route per ``lam``
-    on each plan; each row is written to ``out`` as soon as it is made."""
+    """The episodes: on each plan nearest frontier, then a greedy route per ``lams`` and a
+    tour per ``covers``; each row is written to ``out`` as soon as it is made, and the
+    ``(route, plan)`` rows of ``done`` are kept, not run again."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from mapexplore.floorplan.sources import open_source
@@ -220,19 +220,20 @@ def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, ou
     have = {(str(r["route"]), r["floorplan"]) for r in rows}
     for i in range(count):
         plan_name = f"gen:{family}/val/{i}"
-        for lam in [None, *lams, *(f"tour={c:g}" for c in covers)]:
-            route = "nearest" if lam is None else lam if isinstance(lam, str) else f"lam={lam:g}"
+        plan_routes = [("nearest", None, None)]
+        plan_routes += [(f"lam={lam:g}", lam, None) for lam in lams]
+        plan_routes += [(f"tour={c:g}", 1.0, c) for c in covers]  # greedy after the tour
+        for route, lam, cover in plan_routes:
             if (route, plan_name) in have:
                 continue
             env, explorer, steps = make(cfg, params, plan_name)
             if lam is not None:
                 explorer.__class__ = KnownPlan
-                greedy = 1.0 if isinstance(lam, str) else lam
-                explorer.setup(open_source(plan_name).plan.in_frame(explorer.grid), greedy,
+                explorer.setup(open_source(plan_name).plan.in_frame(explorer.grid), lam,
                                spacing, min_gain)  # fmt: skip
             td = env.reset()
-            if isinstance(lam, str):
-                explorer.plan_tour(td.get("slam_pose")[:2].tolist(), float(lam.split("=")[1]))
+            if cover is not None:
+                explorer.plan_tour(td.get("slam_pose")[:2].tolist(), cover)
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
                 explorer.reset()
                 success, path = drive(env, explorer, td, steps)

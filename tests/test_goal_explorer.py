@@ -378,3 +378,17 @@ def test_known_plan_route_sees_up_to_walls_and_range_and_tours_shortest_first(
     from PIL import Image
 
     assert Image.open(tmp_path / "ratios.png").size[0] > 400
+
+
+def test_known_plan_routes_repeat_their_committed_rows(monkeypatch):
+    """``analysis/known_plan_route.py`` drives, on the first `rooms` val plan, the paths of
+    its committed episodes: nearest frontier, a greedy route and a tour."""
+    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
+    kpr = _script("known_plan_route")
+    rows = kpr.run("rooms", 1, [1.0], [0.95], spacing=0.25, min_gain=20)
+    done = pd.read_csv(ROOT / "analysis/results/explorer/known_plan_route/rooms/episodes.csv")
+    done = done[done["floorplan"] == "gen:rooms/val/0"].set_index("route")
+    assert list(rows["route"]) == ["nearest", "lam=1", "tour=0.95"]
+    for row in rows.to_dict("records"):
+        assert row["success"] == 1
+        assert row["path_m"] == done.loc[row["route"], "path_m"], row
