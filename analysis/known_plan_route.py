@@ -261,7 +261,7 @@ def routes(episodes: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
 def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int) -> str:
     ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
     lines = [
-        f"# A known-plan route on `{family}` val plans",
+        f"# Known-plan routes on `{family}` val plans",
         "",
         "Made by `analysis/known_plan_route.py` (see its docstring for the protocol); one",
         "episode per plan and route, the first plans of the split in order, so each interval",
