@@ -49,3 +49,17 @@ def test_ray_actors_collect_a_whole_run(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert json.loads((out / "summary.json").read_text())["frames"] == 480
     assert len(_train_rows(out)) == 4
+
+
+def test_ray_actors_get_ten_minutes_to_join_the_weight_sync(monkeypatch):
+    """TorchRL's Ray weight sync waits a module-wide 60 s for the actors; the run raises it
+    (the name is TorchRL's own: if it goes, this fails rather than the patch doing nothing)."""
+    from datetime import timedelta
+
+    import torchrl.weight_update._ray as ray_sync
+
+    from mapexplore.run.training import _patient_ray_weight_sync
+
+    monkeypatch.setattr(ray_sync, "_DIST_TIMEOUT", timedelta(seconds=60))
+    _patient_ray_weight_sync()
+    assert ray_sync._DIST_TIMEOUT == timedelta(seconds=600)
