@@ -162,9 +162,10 @@ class KnownPlan(Scripted):
         near[~np.isfinite(near)] = 1.0 + self.params.wall_cost
         return cost
 
-    def gains(self, ternary: np.ndarray) -> np.ndarray:
+    def gains(self, ternary: np.ndarray, views=slice(None)) -> np.ndarray:
+        """The unknown cells each viewpoint (of ``views``) would see."""
         unknown = (ternary.reshape(-1) == UNKNOWN).astype(np.float32)
-        return np.asarray(self.vis @ unknown).reshape(-1)
+        return np.asarray(self.vis[views] @ unknown).reshape(-1)
 
     def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
         from skimage.graph import MCP_Geometric
@@ -201,8 +202,7 @@ class KnownPlan(Scripted):
     def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
         if FrontierExplorer.due(self, ternary, pose, seen=False):
             return True
-        unknown = (ternary.reshape(-1) == UNKNOWN).astype(np.float32)
-        return float((self.vis[self.goal_view] @ unknown)[0]) < self.min_gain
+        return float(self.gains(ternary, [self.goal_view])[0]) < self.min_gain
 
 
 def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, out=None,
