@@ -169,6 +169,19 @@ def _quote_paths(argv: list[str]) -> list[str]:
     return out
 
 
+def _options(message: str) -> str:
+    """Hydra's "Available options in 'algo':" list, on one line: `` (algo: ddpg, dqn, ...)``."""
+    lines = message.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("Available options in '"):
+            group = line.split("'")[1]
+            names = [n.strip() for n in lines[i + 1 :] if n.startswith("\t")]
+            # not the config search path, nor the schemas behind the YAML files
+            names = [n for n in names if "=" not in n and not n.endswith("_schema")]
+            return f" (the {group} options: {', '.join(names)})" if names else ""
+    return ""
+
+
 def main() -> None:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
@@ -188,7 +201,8 @@ def main() -> None:
         what = (
             "the config does not resolve: " if isinstance(exc, InterpolationResolutionError) else ""
         )
-        print(f"config error: {what}{str(exc).splitlines()[0]}{detail}", file=sys.stderr)
+        message = f"{what}{str(exc).splitlines()[0]}{detail}{_options(str(exc))}"
+        print(f"config error: {message}", file=sys.stderr)
         sys.exit(2)
     if sweeps.FAILED:
         sys.exit(1)

@@ -166,6 +166,7 @@ def test_config_typos_are_rejected(tmp_path):
     for override, message in (
         ("budget.frams=10", "Key 'frams' not in 'BudgetConfig'"),
         ("+algo.hiden=5", "unknown key algo.hiden; allowed keys: hidden"),
+        ("algo=dqnn", "Could not find 'algo/dqnn' (the algo options: ddpg, ddpg_thesis, dqn,"),
     ):
         proc = subprocess.run(
             [
@@ -183,6 +184,7 @@ def test_config_typos_are_rejected(tmp_path):
         )
         assert proc.returncode != 0
         assert message in proc.stderr + proc.stdout
+        assert "Traceback" not in proc.stderr and "_schema" not in proc.stderr
 
 
 def test_discrete_actions_map_to_the_thesis_set():
