@@ -61,13 +61,24 @@ def _asked_algo(overrides: list[str]) -> str | None:
     return given[-1] if given else None
 
 
-def _drop_empty(out_dir: Path) -> None:
-    """A job that failed on its config leaves no run folder: only Hydra's files were there."""
+#: What a run has made once it has made anything: a job that fails before these are written
+#: (on a bad plan, checkpoint or value) has lost nothing, and leaves no run behind.
+_WORK = ("episodes.csv", "latest.pt", "best.pt", "summary.json")
+
+
+def _drop_empty(out_dir: Path, started_here: bool = False) -> None:
+    """A job that failed on its input leaves no run folder: only Hydra's files were there,
+    or the run this job ``started_here`` wrote nothing yet but its ``run.json``."""
     import shutil
 
     from mapexplore.run.recorder import RunDir
 
-    if not out_dir.is_dir() or RunDir(out_dir).holds_run():
+    if not out_dir.is_dir():
+        return
+    run = RunDir(out_dir)
+    if started_here and not any((out_dir / name).exists() for name in _WORK):
+        run.clear()
+    if run.holds_run():
         return
     if all(p.name in (".hydra", "__main__.log", "job_status.json") for p in out_dir.iterdir()):
         shutil.rmtree(out_dir, ignore_errors=True)
@@ -85,17 +96,20 @@ def _dry_run(cfg: DictConfig) -> None:
 
 
 def _single(cfg: DictConfig, out_dir: Path, overrides: list[str]) -> None:
+    from mapexplore.run.recorder import RunDir
+
+    started_here = False
     try:
         if bool(cfg.dry_run):
             _dry_run(cfg)
             _drop_empty(out_dir)
             return
         _set_threads(cfg, 1)
+        started_here = not RunDir(out_dir).holds_run()
         run_job(cfg, out_dir, _asked_algo(overrides))
     except MapexploreError as exc:
         log.error("%s", exc)
-        if isinstance(exc, ConfigError):
-            _drop_empty(out_dir)
+        _drop_empty(out_dir, started_here)
         sys.exit(2)
     except OSError as exc:
         if exc.errno in (errno.ENOSPC, errno.EDQUOT):

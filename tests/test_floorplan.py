@@ -102,7 +102,7 @@ def test_bad_open_outer_wall(tmp_path):
 def test_bad_yaml(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("walls: [[0, 0\n")
-    with pytest.raises(FloorPlanError, match="malformed YAML"):
+    with pytest.raises(FloorPlanError, match="malformed YAML at line 2, column 1: expected"):
         load_floorplan(path)
 
 

@@ -265,6 +265,22 @@ def test_bad_values_are_one_line_naming_the_key(tmp_path, override, phrase):
     assert not out.exists()  # no empty run folder left behind
 
 
+def test_a_job_refused_on_its_plan_or_checkpoint_leaves_no_run_folder(tmp_path):
+    """The run had begun (its ``run.json``) but wrote nothing: the folder goes, so that the
+    same command with the plan or checkpoint mended is not refused as an unfinished run."""
+    (tmp_path / "bad.yaml").write_text("walls: [[0, 0\n")
+    (tmp_path / "bad.pt").write_text("not a checkpoint")
+    for args, phrase in (
+        (("env.floorplan=nosuchplan",), "nosuchplan: no such floor plan file"),
+        ((f"env.floorplan={tmp_path / 'bad.yaml'}",), "malformed YAML at line 2, column 1"),
+        (("mode=eval", f"checkpoint={tmp_path / 'bad.pt'}"), "is damaged or not a mapexplore"),
+    ):
+        out = tmp_path / "run"
+        text = _refused(_app(out, *args), phrase)
+        assert len([ln for ln in text.splitlines() if "error" in ln.lower()]) == 1, text
+        assert not out.exists(), sorted(p.name for p in out.iterdir())
+
+
 def test_an_old_plus_override_of_a_schema_key_still_works(tmp_path):
     proc = run_app(*SMOKE, "+budget.stop_after_successes=2", "dry_run=true",
                    f"hydra.run.dir={tmp_path / 'r'}")  # fmt: skip

@@ -114,7 +114,10 @@ def _read_yaml(path: Path) -> object:
     except (OSError, UnicodeDecodeError) as exc:
         raise FloorPlanError(f"{path}: cannot read file ({exc})") from exc
     except yaml.YAMLError as exc:
-        raise FloorPlanError(f"{path}: malformed YAML ({exc})") from exc
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise FloorPlanError(f"{path}: malformed YAML{where}: {problem}") from exc
 
 
 # --------------------------------------------------------------------------- ROS map_server
