@@ -205,6 +205,14 @@ def test_the_committed_explorer_maps_a_built_in_plan_without_training(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     row = _rows(out)[0]
     assert row["floorplan"] == "apartment" and row["success"] == "1", row
+    # its route, drawn on its final map: at least 600 px a side, the route's green plenty
+    from PIL import Image
+
+    route = np.asarray(Image.open(out / "best_eval_route.png").convert("RGB"))
+    assert min(route.shape[:2]) >= 600
+    metres = float(row["trajectory_length_m"])
+    assert metres > 3 and (route == (30, 150, 60)).all(-1).sum() > 10 * metres
+    assert "best_eval_route.png" in proc.stderr + proc.stdout  # named at the end
 
 
 def test_the_rescuer_takes_the_nearest_goal_while_the_map_does_not_grow():

@@ -60,6 +60,7 @@ def test_smoke_every_algo_and_reward(tmp_path, algo, reward):
         "best_eval_map.png",
         "best_eval_map.pgm",
         "best_eval_map.yaml",
+        "best_eval_route.png",
         "best_eval.gif",
     ):
         assert (out / name).is_file(), name

@@ -10,7 +10,8 @@ log = logging.getLogger("mapexplore")
 
 #: Files worth naming at the end of a run, when they exist.
 NAMED_FILES = ("episodes.csv", "summary.json", "latest.pt", "best.pt", "best_eval_map.png",
-               "best_eval.gif", "eval_summary.csv", "map.png", "episode.gif")  # fmt: skip
+               "best_eval_route.png", "best_eval.gif", "eval_summary.csv", "map.png",
+               "episode.gif")  # fmt: skip
 
 
 def _periodic(run_dir: Path) -> str:

@@ -3,9 +3,10 @@
 Every file a run leaves in its directory is written here: ``run.json`` (what the run is),
 ``episodes.csv`` (through :class:`~mapexplore.records.EpisodeWriter`),
 ``eval_trajectories.csv``, the best test episode's map (``best_eval_map*.png`` and ROS
-``.pgm``/``.yaml``) and GIFs, ``eval_summary.csv``, ``summary.json``, the checkpoints
-``latest.pt`` / ``best.pt`` with the replay buffer beside them, and the scalar logs under
-``logs/``. Jobs and phases hand it result objects; evaluation itself writes nothing.
+``.pgm``/``.yaml``), its route on that map (``best_eval_route*.png``) and GIFs,
+``eval_summary.csv``, ``summary.json``, the checkpoints ``latest.pt`` / ``best.pt`` with the
+replay buffer beside them, and the scalar logs under ``logs/``. Jobs and phases hand it
+result objects; evaluation itself writes nothing.
 
 A directory that already holds a run is claimed with :meth:`RunDir.claim`: it refuses a
 foreign or finished run unless ``resume=true`` asks for it, names the keys when the
@@ -307,6 +308,7 @@ class RunDir:
                 f.write("\n".join(header + lines) + "\n")
             best_plan = best.plan or plan
             self.save_map(best_plan, best.traj, self.path / f"best_eval_map{evaluation.tag}")
+            self.save_route(best_plan, best, self.path / f"best_eval_route{evaluation.tag}.png")
             if gif == "best":
                 self.save_gif(best_plan, best, self.path / f"best_eval{evaluation.tag}.gif")
         return rows
@@ -328,6 +330,26 @@ class RunDir:
         img.resize((img.width * scale, img.height * scale), Image.NEAREST).save(
             stem.with_suffix(".png")
         )
+
+    @staticmethod
+    def save_route(plan, episode, path: Path) -> None:
+        """One episode's whole route drawn on its final SLAM map, as a still (the GIF's last
+        frame without the rays), named with its start, episode and path length."""
+        from PIL import Image
+
+        from mapexplore.render import render_frame
+
+        row, poses = episode.row, episode.poses
+        text = (
+            f"{row['floorplan']} {row['start']} {row['episode']}: "
+            f"{float(row['trajectory_length_m']):.1f} m, completeness "
+            f"{float(row['map_completeness']):.3f}"
+        )
+        last = episode.traj["next", "slam_map"][-1].numpy()
+        g = plan.grid
+        scale = max(40.0, MAP_IMAGE_MIN_SIDE / (min(g.width, g.height) * g.resolution))
+        frame = render_frame(plan, last, poses[-1], None, poses, scale=scale, text=text)
+        Image.fromarray(frame).save(path)
 
     @staticmethod
     def save_gif(plan, episode, path: Path) -> None:
