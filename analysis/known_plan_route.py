@@ -32,6 +32,7 @@ bootstrap 95 % intervals).
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from pathlib import Path
@@ -206,16 +207,17 @@ class KnownPlan(Scripted):
 
 
 def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, out=None,
-        done=None):  # fmt: skip
+        done=None, overrides=()):  # fmt: skip
     """The episodes: on each plan nearest frontier, then a greedy route per ``lams`` and a
     tour per ``covers``; each row is written to ``out`` as soon as it is made, and the
-    ``(route, plan)`` rows of ``done`` are kept, not run again."""
+    ``(route, plan)`` rows of ``done`` are kept, not run again. ``overrides`` change the
+    benchmark's config (``env.lidar.max_range=2``)."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from mapexplore.floorplan.sources import open_source
 
     torch.set_num_threads(1)
-    cfg, params = config()
+    cfg, params = config(overrides)
     rows = [] if done is None else done.to_dict("records")
     have = {(str(r["route"]), r["floorplan"]) for r in rows}
     for i in range(count):
@@ -258,8 +260,14 @@ def routes(episodes: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
     return [*groups, ("shortest of these a plan", shortest(episodes))]
 
 
-def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int) -> str:
+def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int,
+         overrides=()) -> str:  # fmt: skip
     ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
+    changed = (
+        f" The benchmark's config changed by `{' '.join(overrides)}`, for every route."
+        if overrides
+        else ""
+    )
     lines = [
         f"# Known-plan routes on `{family}` val plans",
         "",
@@ -267,7 +275,7 @@ def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int) -> 
         "episode per plan and route, the first plans of the split in order, so each interval",
         f"is over plans. Viewpoints every {spacing:g} m; a goal is kept while it would show",
         f"at least {min_gain} unknown cells. Nearest frontier reached C on "
-        f"{int(ref['success'].sum())}/{len(ref)}.",
+        f"{int(ref['success'].sum())}/{len(ref)}.{changed}",
         "",
         "| route | plans | at C | path / nearest frontier's (95 % CI) |",
         "| --- | --- | --- | --- |",
@@ -320,16 +328,31 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--spacing", type=float, default=0.25)
     parser.add_argument("--min-gain", type=int, default=20)
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a change to the benchmark's config, e.g. env.lidar.max_range=2 (repeatable)",
+    )
     add_output_args(parser)
     args = parser.parse_args(argv)
-    lams = [float(v) for v in args.lam.split(",")]
+    lams = [float(v) for v in args.lam.split(",")] if args.lam else []
     covers = [float(v) for v in args.tour.split(",")] if args.tour else []
     out, done = output(parser, args)
+    protocol = out / "protocol.json"
+    if done is not None or args.page_only:
+        held = json.loads(protocol.read_text())["set"] if protocol.is_file() else []
+        if held != args.set:
+            made, asked = " ".join(held) or "(none)", " ".join(args.set) or "(none)"
+            parser.error(f"{out} was made with --set {made}, not {asked}")
     if not args.page_only:
+        protocol.write_text(json.dumps({"set": args.set}) + "\n")
         csv = out / "episodes.csv"
-        run(args.family, args.count, lams, covers, args.spacing, args.min_gain, csv, done)
+        run(args.family, args.count, lams, covers, args.spacing, args.min_gain, csv, done,
+            args.set)  # fmt: skip
     episodes = pd.read_csv(out / "episodes.csv")
-    page_text = page(episodes, args.family, args.spacing, args.min_gain)
+    page_text = page(episodes, args.family, args.spacing, args.min_gain, args.set)
     figure(episodes, args.family, out / "ratios.png")
     page_text += "\n![each plan's ratio, and the ratio of sums with its interval](ratios.png)\n"
     (out / "README.md").write_text(page_text)

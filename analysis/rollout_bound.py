@@ -128,8 +128,9 @@ def make(cfg, params, plan: str):
     return env, explorer, int(c.episode.max_steps) + 1
 
 
-def config():
-    """The unseen-plans benchmark's config with ``algo=goal_dqn``, and the algo's params."""
+def config(overrides: list[str] | tuple[str, ...] = ()):
+    """The unseen-plans benchmark's config with ``algo=goal_dqn`` and ``overrides`` (Hydra's
+    ``KEY=VALUE``), and the algo's params."""
     from hydra import compose, initialize_config_dir
 
     from mapexplore.__main__ import CONFIG_PATH
@@ -138,7 +139,7 @@ def config():
 
     register_resolvers()
     with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
-        cfg = compose("config", overrides=["+experiment=unseen_plans", "algo=goal_dqn"])
+        cfg = compose("config", overrides=["+experiment=unseen_plans", "algo=goal_dqn", *overrides])
     return cfg, GoalDQNParams()
 
 
