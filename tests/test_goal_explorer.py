@@ -388,6 +388,26 @@ def test_known_plan_route_sees_up_to_walls_and_range_and_tours_shortest_first(
     assert Image.open(tmp_path / "ratios.png").size[0] > 400
 
 
+def test_known_plan_route_set_changes_the_config_and_stays_with_its_rows(
+    monkeypatch, tmp_path, capsys
+):
+    """``--set KEY=VALUE`` reaches the benchmark's config; a folder made with one ``--set``
+    refuses ``--resume`` or ``--page-only`` with another."""
+    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
+    kpr = _script("known_plan_route")
+    cfg, _ = kpr.config(["env.lidar.max_range=2"])
+    assert cfg.env.lidar.max_range == 2 and cfg.eval.steps_per_m2 == 25  # the rest as it was
+    (tmp_path / "rooms").mkdir()
+    row = {"route": "nearest", "floorplan": "gen:rooms/val/0", "success": 1, "path_m": 1.5}
+    pd.DataFrame([row]).to_csv(tmp_path / "rooms" / "episodes.csv", index=False)
+    (tmp_path / "rooms" / "protocol.json").write_text('{"set": ["env.lidar.max_range=2"]}')
+    for flag in ("--resume", "--page-only"):
+        with pytest.raises(SystemExit):
+            kpr.main([flag, "--out", str(tmp_path)])
+        err = capsys.readouterr().err
+        assert "was made with --set env.lidar.max_range=2, not (none)" in err, err
+
+
 def test_known_plan_routes_repeat_their_committed_rows(monkeypatch):
     """``analysis/known_plan_route.py`` drives, on the first `rooms` val plan, the paths of
     its committed episodes: nearest frontier, a greedy route and a tour."""
