@@ -184,7 +184,7 @@ def _quote_paths(argv: list[str]) -> list[str]:
 
 
 def _options(message: str) -> str:
-    """Hydra's "Available options in 'algo':" list, on one line: `` (algo: ddpg, dqn, ...)``."""
+    """Hydra's "Available options in 'algo':" list as `` (the algo options: ddpg, ...)``."""
     lines = message.splitlines()
     for i, line in enumerate(lines):
         if line.startswith("Available options in '"):
