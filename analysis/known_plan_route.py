@@ -264,7 +264,7 @@ def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int,
          overrides=()) -> str:  # fmt: skip
     ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
     changed = (
-        f" The benchmark's config changed by `{' '.join(overrides)}`, for every route."
+        f"\nThe benchmark's config changed by `{' '.join(overrides)}`, for every route."
         if overrides
         else ""
     )
@@ -287,7 +287,7 @@ def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int,
     return "\n".join(lines) + "\n"
 
 
-def figure(episodes: pd.DataFrame, family: str, path: Path) -> None:
+def figure(episodes: pd.DataFrame, family: str, path: Path, overrides=()) -> None:
     """Each route's path over nearest frontier's, plan by plan (plans at C on both), with
     the ratio of the sums the page gives as a bar."""
     import matplotlib
@@ -310,7 +310,8 @@ def figure(episodes: pd.DataFrame, family: str, path: Path) -> None:
     labels = [g[0].replace(" of these a plan", "") for g in groups]
     ax.set_xticks(range(len(groups)), labels, rotation=30, ha="right")
     ax.set_ylabel("path / nearest frontier's")
-    ax.set_title(f"known-plan routes on {family} val plans")
+    changed = f"\n{' '.join(overrides)}" if overrides else ""
+    ax.set_title(f"known-plan routes on {family} val plans{changed}", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -353,7 +354,7 @@ def main(argv: list[str] | None = None) -> None:
             args.set)  # fmt: skip
     episodes = pd.read_csv(out / "episodes.csv")
     page_text = page(episodes, args.family, args.spacing, args.min_gain, args.set)
-    figure(episodes, args.family, out / "ratios.png")
+    figure(episodes, args.family, out / "ratios.png", args.set)
     page_text += "\n![each plan's ratio, and the ratio of sums with its interval](ratios.png)\n"
     (out / "README.md").write_text(page_text)
 

@@ -391,12 +391,23 @@ def test_known_plan_route_sees_up_to_walls_and_range_and_tours_shortest_first(
 def test_known_plan_route_set_changes_the_config_and_stays_with_its_rows(
     monkeypatch, tmp_path, capsys
 ):
-    """``--set KEY=VALUE`` reaches the benchmark's config; a folder made with one ``--set``
-    refuses ``--resume`` or ``--page-only`` with another."""
+    """``--set KEY=VALUE`` reaches the benchmark's config, and the routes drive the committed
+    2 m lidar rows on the first `rooms` val plan; a folder made with one ``--set`` refuses
+    ``--resume`` or ``--page-only`` with another."""
     monkeypatch.syspath_prepend(str(ROOT / "analysis"))
     kpr = _script("known_plan_route")
     cfg, _ = kpr.config(["env.lidar.max_range=2"])
     assert cfg.env.lidar.max_range == 2 and cfg.eval.steps_per_m2 == 25  # the rest as it was
+    rows = kpr.run("rooms", 1, [], [0.9], 0.25, 20, overrides=["env.lidar.max_range=2"])
+    results = ROOT / "analysis/results/explorer"
+    done = pd.read_csv(results / "known_plan_route_range2/rooms/episodes.csv")
+    done = done[done["floorplan"] == "gen:rooms/val/0"].set_index("route")
+    wide = pd.read_csv(results / "known_plan_route/rooms/episodes.csv")
+    wide = wide[wide["floorplan"] == "gen:rooms/val/0"].set_index("route")
+    assert list(rows["route"]) == ["nearest", "tour=0.9"]
+    for row in rows.to_dict("records"):
+        assert row["path_m"] == done.loc[row["route"], "path_m"], row
+    assert rows["path_m"].iloc[0] != wide.loc["nearest", "path_m"]  # not the 3.5 m route
     (tmp_path / "rooms").mkdir()
     row = {"route": "nearest", "floorplan": "gen:rooms/val/0", "success": 1, "path_m": 1.5}
     pd.DataFrame([row]).to_csv(tmp_path / "rooms" / "episodes.csv", index=False)
