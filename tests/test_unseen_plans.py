@@ -119,13 +119,15 @@ def test_each_committed_board_is_what_its_episodes_give(board):
     pd.testing.assert_frame_equal(table, pd.read_csv(folder / "leaderboard.csv"), check_dtype=False)
 
 
-def _job(sweep: Path, name: str, algo: str, lengths: list[float], checkpoint: str | None = None):
+def _job(sweep: Path, name: str, algo: str, lengths: list[float], checkpoint: str | None = None,
+         max_range: float = 3.5):  # fmt: skip
     """A benchmark job on three maze starts: paths ``lengths`` (None: C not reached)."""
     job = sweep / name
     (job / ".hydra").mkdir(parents=True)
     config = {
         "checkpoint": checkpoint,
-        "eval": {"generated_family": "rooms"},
+        "env": {"lidar": {"max_range": max_range, "noise_std": 0.015}},
+        "eval": {"generated_family": "rooms", "steps_per_m2": 25},
         "study": "unseen_plans",
     }
     (job / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
@@ -144,6 +146,29 @@ def _job(sweep: Path, name: str, algo: str, lengths: list[float], checkpoint: st
                           "map_completeness": mapped * k / 3})  # fmt: skip
     pd.DataFrame(rows).to_csv(job / "episodes.csv", index=False)
     pd.DataFrame(poses).to_csv(job / "eval_trajectories.csv", index=False)
+
+
+def test_a_board_refuses_episodes_of_two_protocols(tmp_path, capsys):
+    """Ratios across two sensors (or T, C, SLAM, starts) mean nothing: a sweep of another
+    protocol does not join a board; a board that predates the record joins with a notice."""
+    from mapexplore.analysis.leaderboard import load, write
+    from mapexplore.errors import NoRunsError
+
+    wide, short = tmp_path / "wide", tmp_path / "short"
+    _job(wide, "a", "nearest_frontier", [10.0, 12.0, 8.0])
+    _job(short, "b", "goal_dqn", [9.0, 11.0, 8.0], checkpoint="/w/r2.pt", max_range=2.0)
+    board = tmp_path / "board"
+    write(wide, board)
+    protocol = pd.read_csv(board / "episodes.csv")["protocol"]
+    assert set(protocol) == {"lidar 3.5 m, noise 0.015 m, slam ?, T 25 steps/m², C None, "
+                             "None split, starts None xNone"}  # fmt: skip
+    with pytest.raises(NoRunsError, match=r"two protocols.*: lidar (3\.5|2\.0) m.*: lidar"):
+        load(short, board)
+    old = pd.read_csv(board / "episodes.csv").drop(columns="protocol")
+    old.to_csv(board / "episodes.csv", index=False)
+    _job(tmp_path / "more", "c", "frontier", [9.5, 12.0, 8.0])
+    assert set(load(tmp_path / "more", board)["entrant"]) == {"nearest_frontier", "frontier"}
+    assert "do not record their protocol; taken to be that of the others" in capsys.readouterr().err
 
 
 def test_a_board_grows_by_a_sweep_and_keeps_its_entrants(tmp_path):

@@ -18,7 +18,8 @@ runs, into ``OUT/unseen_plans/``):
 
 A board grows in pieces: a leaderboard folder given among the sweeps brings its entrants
 along (their episodes and curves), so a new entrant joins the board without the runs of the
-old ones. An entrant of a sweep replaces its copy in a folder.
+old ones. An entrant of a sweep replaces its copy in a folder. Every episode keeps its
+protocol (sensor, SLAM, T, C, split, starts), and a board takes episodes of one only.
 """
 
 from __future__ import annotations
@@ -51,6 +52,22 @@ def _entrant(job: Path) -> tuple[str, str | None]:
         entrant = f"checkpoint:{name}"
     family = (config.get("eval") or {}).get("generated_family")
     return entrant, family or str((config.get("env") or {}).get("floorplan"))
+
+
+def _protocol(job: Path) -> str:
+    """What a job's episodes were measured under: sensor, SLAM, T, C, plans and starts.
+    Entrants are compared only under one."""
+    hydra = yaml.safe_load((job / ".hydra" / "hydra.yaml").read_text())["hydra"]
+    config = yaml.safe_load((job / ".hydra" / "config.yaml").read_text())
+    env, ev = config.get("env") or {}, config.get("eval") or {}
+    lidar = env.get("lidar") or {}
+    return (
+        f"lidar {lidar.get('max_range')} m, noise {lidar.get('noise_std')} m, "
+        f"slam {hydra['runtime']['choices'].get('slam', '?')}, "
+        f"T {ev.get('steps_per_m2')} steps/m², "
+        f"C {(config.get('episode') or {}).get('completeness_threshold')}, "
+        f"{ev.get('generated_split')} split, starts {ev.get('starts')} x{ev.get('repeats')}"
+    )
 
 
 #: The studies whose sweeps are unseen-plans benchmarks (``builtin_plans``: the built-in
@@ -92,7 +109,9 @@ def _load_sweep(root: Path) -> pd.DataFrame:
             continue
         entrant, family = _entrant(job)
         df = pd.read_csv(episodes)
-        df = df[df["phase"] == "eval"].assign(entrant=entrant, family=family, job=job.name)
+        df = df[df["phase"] == "eval"].assign(
+            entrant=entrant, family=family, job=job.name, protocol=_protocol(job)
+        )
         frames.append(df)
     if skipped:
         print(f"{root}: left out, not completed: {', '.join(skipped)}", file=sys.stderr)
@@ -119,7 +138,26 @@ def load(*roots: Path) -> pd.DataFrame:
         df = df[~pairs.isin(have)]
         have |= set(pairs)
         frames.append(df)
-    return pd.concat(frames, ignore_index=True)
+    df = pd.concat(frames, ignore_index=True)
+    _check_protocol(df)
+    return df
+
+
+def _check_protocol(df: pd.DataFrame) -> None:
+    """One protocol for every episode of a board: a ratio across two means nothing."""
+    if "protocol" not in df.columns:
+        df["protocol"] = None
+    known = df["protocol"].dropna()
+    if known.nunique() > 1:
+        one, other = known.iloc[0], known[known != known.iloc[0]].iloc[0]
+        a, b = (sorted(set(df.loc[df["protocol"] == p, "source"]))[0] for p in (one, other))
+        raise NoRunsError(
+            f"the episodes were measured under two protocols, and a board compares entrants "
+            f"under one: {a}: {one}; {b}: {other}"
+        )
+    if len(known) and (missing := sorted(set(df.loc[df["protocol"].isna(), "source"]))):
+        print(f"{', '.join(missing)}: its episodes do not record their protocol; taken to "
+              f"be that of the others ({known.iloc[0]})", file=sys.stderr)  # fmt: skip
 
 
 def _paired(df: pd.DataFrame, entrant: str, rng: np.random.Generator) -> dict:
