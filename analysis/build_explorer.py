@@ -157,7 +157,7 @@ def _md(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def page(runs: pd.DataFrame, study: str, algo: str, budget: str) -> str:
+def page(runs: pd.DataFrame, study: str, algo: str, budget: str, lidar: dict) -> str:
     ratio = runs.path_ratio
     spread = f"{ratio.mean():.3f} (range {ratio.min():.3f}–{ratio.max():.3f})"
     if ratio.isna().all():
@@ -168,8 +168,9 @@ def page(runs: pd.DataFrame, study: str, algo: str, budget: str) -> str:
         f"Runs of `+experiment={study} budget={budget}` ({len(runs)} "
         f"seed{'s' if len(runs) != 1 else ''}; how they were "
         "made: [COMMANDS.md](COMMANDS.md)). Each trained on `gen:rooms/train` and was tested "
-        "during and after training on `gen:rooms/val` plans from their first starts. The "
-        "nearest-frontier explorer ran on the same plans with the same sensor and T. "
+        "during and after training on `gen:rooms/val` plans from their first starts, with a "
+        f"{lidar.get('max_range'):g} m lidar (range noise σ = {lidar.get('noise_std'):g} m). "
+        "The nearest-frontier explorer ran on the same plans with the same sensor and T. "
         f"Mean path ratio to it on the final test's plans that both mapped: {spread}. "
         "`best_frames` is the periodic test kept as `best.pt` (by `best_by`; a star in the "
         "curves), `best_val_ratio` that test's path ratio.",
@@ -196,7 +197,8 @@ def main(argv=None) -> None:
     tests[keep].to_csv(args.out / "val_tests.csv", index=False)
     curves(runs, tests, train, args.out)
     config = _config(finished_runs(args.sweep)[0])
-    text = page(runs, config["study"], config["algo"]["name"], config["budget"]["name"])
+    names = config["study"], config["algo"]["name"], config["budget"]["name"]
+    text = page(runs, *names, config["env"]["lidar"])
     (args.out / "README.md").write_text(text)
     print((args.out / "README.md").read_text())
 
