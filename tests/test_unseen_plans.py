@@ -120,14 +120,14 @@ def test_each_committed_board_is_what_its_episodes_give(board):
 
 
 def _job(sweep: Path, name: str, algo: str, lengths: list[float], checkpoint: str | None = None,
-         max_range: float = 3.5):  # fmt: skip
+         max_range: float = 3.5, family: str = "rooms"):  # fmt: skip
     """A benchmark job on three maze starts: paths ``lengths`` (None: C not reached)."""
     job = sweep / name
     (job / ".hydra").mkdir(parents=True)
     config = {
         "checkpoint": checkpoint,
         "env": {"lidar": {"max_range": max_range, "noise_std": 0.015}},
-        "eval": {"generated_family": "rooms", "steps_per_m2": 25},
+        "eval": {"generated_family": family, "steps_per_m2": 25},
         "study": "unseen_plans",
     }
     (job / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
@@ -169,6 +169,21 @@ def test_a_board_refuses_episodes_of_two_protocols(tmp_path, capsys):
     _job(tmp_path / "more", "c", "frontier", [9.5, 12.0, 8.0])
     assert set(load(tmp_path / "more", board)["entrant"]) == {"nearest_frontier", "frontier"}
     assert "do not record their protocol; taken to be that of the others" in capsys.readouterr().err
+
+
+def test_a_board_of_an_entrant_on_one_family_only(tmp_path):
+    """An entrant whose other family is still running is on the board for the one it ran."""
+    from mapexplore.analysis.leaderboard import write
+
+    sweep = tmp_path / "sweep"
+    _job(sweep, "a", "nearest_frontier", [10.0, 12.0, 8.0])
+    _job(sweep, "b", "nearest_frontier", [10.0, 12.0, 8.0], family="dungeon")
+    _job(sweep, "c", "frontier", [9.0, 12.0, 8.0])
+    table = write(sweep, tmp_path / "board").set_index(["family", "entrant"])
+    assert table.loc[("rooms", "frontier"), "path_ratio"] == pytest.approx(29 / 30)
+    assert ("dungeon", "frontier") not in table.index
+    assert (tmp_path / "board" / "worst_frontier_rooms.png").is_file()
+    assert not (tmp_path / "board" / "worst_frontier_dungeon.png").exists()
 
 
 def test_a_board_grows_by_a_sweep_and_keeps_its_entrants(tmp_path):

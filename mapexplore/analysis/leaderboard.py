@@ -266,12 +266,15 @@ def coverage(df: pd.DataFrame, family: str, out: Path) -> Path:
     return path
 
 
-def worst_sheet(df: pd.DataFrame, entrant: str, family: str, out: Path, n: int = 8) -> Path:
-    """The ``n`` plans ``entrant`` mapped worst (then took longest on) as a contact sheet."""
+def worst_sheet(df: pd.DataFrame, entrant: str, family: str, out: Path, n: int = 8) -> Path | None:
+    """The ``n`` plans ``entrant`` mapped worst (then took longest on) as a contact sheet;
+    ``None`` where it has no episode on ``family``."""
     from mapexplore.floorplan import load_floorplan
     from mapexplore.floorplan.generate import contact_sheet
 
     g = df[(df.entrant == entrant) & (df.family == family)]
+    if g.empty:
+        return None
     worst = g.sort_values(["map_completeness", "trajectory_length_m"], ascending=[True, False])
     plans = []
     for name in worst.floorplan.head(n):  # a generated plan's name loads it back
