@@ -110,13 +110,16 @@ def test_a_test_on_plans_drawn_per_episode():
         evaluate_on(cfg("env.floorplan=gen:rooms/val", "eval.starts=hallway"), FrontierSource())
 
 
-@pytest.mark.parametrize("board", ["unseen_plans", "builtin_plans"])
+@pytest.mark.parametrize("board", ["unseen_plans", "builtin_plans", "unseen_plans_range2"])
 def test_each_committed_board_is_what_its_episodes_give(board):
     from mapexplore.analysis.leaderboard import leaderboard, load
 
     folder = Path(__file__).parents[1] / "analysis" / "results" / board
     table = leaderboard(load(folder))
     pd.testing.assert_frame_equal(table, pd.read_csv(folder / "leaderboard.csv"), check_dtype=False)
+    if board == "unseen_plans_range2":  # a board that records its protocol: one, a 2 m lidar
+        (protocol,) = set(pd.read_csv(folder / "episodes.csv")["protocol"])
+        assert protocol.startswith("lidar 2 m, noise 0.015 m, slam ground_truth, T 25 steps/m²")
 
 
 def _job(sweep: Path, name: str, algo: str, lengths: list[float], checkpoint: str | None = None,
@@ -162,7 +165,7 @@ def test_a_board_refuses_episodes_of_two_protocols(tmp_path, capsys):
     protocol = pd.read_csv(board / "episodes.csv")["protocol"]
     assert set(protocol) == {"lidar 3.5 m, noise 0.015 m, slam ?, T 25 steps/m², C None, "
                              "None split, starts None xNone"}  # fmt: skip
-    with pytest.raises(NoRunsError, match=r"two protocols.*: lidar (3\.5|2\.0) m.*: lidar"):
+    with pytest.raises(NoRunsError, match=r"two protocols.*short: lidar 2 m.*board: lidar 3\.5 m"):
         load(short, board)
     old = pd.read_csv(board / "episodes.csv").drop(columns="protocol")
     old.to_csv(board / "episodes.csv", index=False)

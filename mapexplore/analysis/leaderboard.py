@@ -61,11 +61,15 @@ def _protocol(job: Path) -> str:
     config = yaml.safe_load((job / ".hydra" / "config.yaml").read_text())
     env, ev = config.get("env") or {}, config.get("eval") or {}
     lidar = env.get("lidar") or {}
+
+    def num(v) -> str:  # 2.0 and 2 read alike
+        return f"{v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
+
     return (
-        f"lidar {lidar.get('max_range')} m, noise {lidar.get('noise_std')} m, "
+        f"lidar {num(lidar.get('max_range'))} m, noise {num(lidar.get('noise_std'))} m, "
         f"slam {hydra['runtime']['choices'].get('slam', '?')}, "
-        f"T {ev.get('steps_per_m2')} steps/m², "
-        f"C {(config.get('episode') or {}).get('completeness_threshold')}, "
+        f"T {num(ev.get('steps_per_m2'))} steps/m², "
+        f"C {num((config.get('episode') or {}).get('completeness_threshold'))}, "
         f"{ev.get('generated_split')} split, starts {ev.get('starts')} x{ev.get('repeats')}"
     )
 
