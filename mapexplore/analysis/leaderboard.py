@@ -41,10 +41,14 @@ REFERENCE = "nearest_frontier"
 BOOTSTRAP = 10_000
 
 
-def _entrant(job: Path) -> tuple[str, str | None]:
-    """``(entrant, family)`` of a job: its ``algo`` choice (or checkpoint) and plan family."""
+def _job_config(job: Path) -> tuple[dict, dict]:
+    """A job's Hydra settings and its composed config, as it wrote them."""
     hydra = yaml.safe_load((job / ".hydra" / "hydra.yaml").read_text())["hydra"]
-    config = yaml.safe_load((job / ".hydra" / "config.yaml").read_text())
+    return hydra, yaml.safe_load((job / ".hydra" / "config.yaml").read_text())
+
+
+def _entrant(hydra: dict, config: dict) -> tuple[str, str | None]:
+    """``(entrant, family)`` of a job: its ``algo`` choice (or checkpoint) and plan family."""
     entrant = hydra["runtime"]["choices"].get("algo", "?")
     if config.get("checkpoint"):  # a run's latest.pt / best.pt by its run, else by its name
         path = Path(str(config["checkpoint"]))
@@ -54,11 +58,9 @@ def _entrant(job: Path) -> tuple[str, str | None]:
     return entrant, family or str((config.get("env") or {}).get("floorplan"))
 
 
-def _protocol(job: Path) -> str:
+def _protocol(hydra: dict, config: dict) -> str:
     """What a job's episodes were measured under: sensor, SLAM, T, C, plans and starts.
     Entrants are compared only under one."""
-    hydra = yaml.safe_load((job / ".hydra" / "hydra.yaml").read_text())["hydra"]
-    config = yaml.safe_load((job / ".hydra" / "config.yaml").read_text())
     env, ev = config.get("env") or {}, config.get("eval") or {}
     lidar = env.get("lidar") or {}
 
@@ -111,10 +113,11 @@ def _load_sweep(root: Path) -> pd.DataFrame:
         if read_status(job).get("status", "completed") != "completed":
             skipped.append(job.name)  # still running, killed or failed: not a whole entrant
             continue
-        entrant, family = _entrant(job)
+        hydra, config = _job_config(job)
+        entrant, family = _entrant(hydra, config)
         df = pd.read_csv(episodes)
         df = df[df["phase"] == "eval"].assign(
-            entrant=entrant, family=family, job=job.name, protocol=_protocol(job)
+            entrant=entrant, family=family, job=job.name, protocol=_protocol(hydra, config)
         )
         frames.append(df)
     if skipped:
