@@ -22,12 +22,15 @@ from ``episodes.csv``.
 from __future__ import annotations
 
 import argparse
+import sys
 import types
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from mapexplore.envs.decision import CANDIDATE_FEATURES
 
@@ -88,21 +91,18 @@ class HandScore(torch.nn.Module):
         return -f["path_m"] + self.weight * bonus
 
 
-def run(family: str, count: int, scores) -> pd.DataFrame:
-    from hydra import compose, initialize_config_dir
+def run(family: str, count: int, scores, overrides=()) -> pd.DataFrame:
+    """One row per score and plan; ``overrides`` (Hydra's ``KEY=VALUE``) change the
+    benchmark's config for every score."""
     from omegaconf import OmegaConf
+    from rollout_bound import config
 
-    from mapexplore.__main__ import CONFIG_PATH
-    from mapexplore.agents.goal_dqn import GoalDQNAgent, GoalDQNParams
-    from mapexplore.config import register_resolvers
+    from mapexplore.agents.goal_dqn import GoalDQNAgent
     from mapexplore.envs.episode import episode_values
     from mapexplore.evaluation import evaluate_on
 
-    register_resolvers()
     torch.set_num_threads(1)
-    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
-        cfg = compose("config", overrides=["+experiment=unseen_plans", "algo=goal_dqn"])
-    params = GoalDQNParams()
+    cfg, params = config(overrides)
 
     class Source:  # a policy source whose agent's scorer is the hand score
         def __init__(self, bonus, weight):
@@ -146,13 +146,19 @@ def paired_ratio(rows: pd.DataFrame, ref: pd.DataFrame):
     return ratio_interval(rows.loc[both, "path_m"].to_numpy(), ref.loc[both, "path_m"].to_numpy())
 
 
-def page(episodes: pd.DataFrame, family: str) -> str:
+def page(episodes: pd.DataFrame, family: str, overrides=()) -> str:
     ref = episodes[episodes["score"] == "nearest"].set_index("floorplan")
+    changed = (
+        ["", f"The benchmark's config changed by `{' '.join(overrides)}`, for every score."]
+        if overrides
+        else []
+    )
     lines = [
         f"# Hand-made goal scores on `{family}` val plans",
         "",
         "Made by `analysis/hand_scores.py` (see its docstring for the protocol); one episode",
         f"per plan, {len(ref)} plans, so each interval is over plans, not seeds.",
+        *changed,
         "",
         "| score | weight | at C | path / nearest goal's (95 % CI) |",
         "| --- | --- | --- | --- |",
@@ -167,7 +173,25 @@ def page(episodes: pd.DataFrame, family: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def parse_scores(text: str) -> list[tuple[str, float]]:
+    """``NAME:WEIGHT,...`` as ``[(name, weight), ...]``; ``nearest`` leads, added if missing.
+    A ``ValueError`` names a bad entry."""
+    scores = []
+    for item in filter(None, text.split(",")):
+        name, _, weight = item.partition(":")
+        if name not in ("nearest", *BONUSES, "tour"):
+            known = ", ".join(("nearest", *BONUSES, "tour"))
+            raise ValueError(f"unknown score {name!r}; the scores are {known}")
+        try:
+            scores.append((name, float(weight or 0.0)))
+        except ValueError:
+            raise ValueError(f"{item!r}: the weight is not a number") from None
+    return [("nearest", 0.0)] + [s for s in scores if s[0] != "nearest"]
+
+
 def main(argv: list[str] | None = None) -> None:
+    from rollout_bound import add_set_arg, hold_protocol
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--family", default="rooms")
     parser.add_argument("--count", type=int, default=20)
@@ -179,24 +203,37 @@ def main(argv: list[str] | None = None) -> None:
         "--only", help="run only the scores named (comma-separated, e.g. tour) and replace "
         "their rows of episodes.csv"
     )  # fmt: skip
+    parser.add_argument(
+        "--scores", help="the scores and weights to run, e.g. nearest:0,tour:0.5,size:-0.5 "
+        "(the nearest goal always runs); the default is the nine bonuses and three tours"
+    )  # fmt: skip
+    add_set_arg(parser)
     args = parser.parse_args(argv)
+    try:
+        scores = parse_scores(args.scores) if args.scores else DEFAULT_SCORES
+    except ValueError as e:
+        parser.error(f"--scores: {e}")
     out = args.out / args.family
     if args.only:
         names = args.only.split(",")
-        unknown = sorted(set(names) - {name for name, _ in DEFAULT_SCORES})
+        unknown = sorted(set(names) - {name for name, _ in scores})
         if unknown:
-            known = ", ".join(dict.fromkeys(name for name, _ in DEFAULT_SCORES))
+            known = ", ".join(dict.fromkeys(name for name, _ in scores))
             parser.error(f"--only: unknown scores {unknown}; the scores are {known}")
         if not (out / "episodes.csv").is_file():
             parser.error(f"--only replaces rows of {out / 'episodes.csv'}, which does not exist")
-        new = run(args.family, args.count, [s for s in DEFAULT_SCORES if s[0] in names])
+        hold_protocol(parser, out, args.set, reads=True, writes=False)
+        new = run(args.family, args.count, [s for s in scores if s[0] in names], args.set)
         old = pd.read_csv(out / "episodes.csv")
         pd.concat([old[~old["score"].isin(names)], new]).to_csv(out / "episodes.csv", index=False)
-    elif not args.page_only:
+    elif args.page_only:
+        hold_protocol(parser, out, args.set, reads=True, writes=False)
+    else:
         out.mkdir(parents=True, exist_ok=True)
-        run(args.family, args.count, DEFAULT_SCORES).to_csv(out / "episodes.csv", index=False)
+        hold_protocol(parser, out, args.set, reads=False, writes=True)
+        run(args.family, args.count, scores, args.set).to_csv(out / "episodes.csv", index=False)
     episodes = pd.read_csv(out / "episodes.csv")
-    (out / "README.md").write_text(page(episodes, args.family))
+    (out / "README.md").write_text(page(episodes, args.family, args.set))
 
 
 if __name__ == "__main__":

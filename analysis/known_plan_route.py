@@ -32,7 +32,6 @@ bootstrap 95 % intervals).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -43,7 +42,16 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hand_scores import paired_ratio
-from rollout_bound import Scripted, add_output_args, config, drive, make, output
+from rollout_bound import (
+    Scripted,
+    add_output_args,
+    add_set_arg,
+    config,
+    drive,
+    hold_protocol,
+    make,
+    output,
+)
 
 from mapexplore.agents.frontier import Candidates, FrontierExplorer, traversal_costs
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
@@ -329,26 +337,15 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--spacing", type=float, default=0.25)
     parser.add_argument("--min-gain", type=int, default=20)
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a change to the benchmark's config, e.g. env.lidar.max_range=2 (repeatable)",
-    )
+    add_set_arg(parser)
     add_output_args(parser)
     args = parser.parse_args(argv)
     lams = [float(v) for v in args.lam.split(",")] if args.lam else []
     covers = [float(v) for v in args.tour.split(",")] if args.tour else []
     out, done = output(parser, args)
-    protocol = out / "protocol.json"
-    if done is not None or args.page_only:
-        held = json.loads(protocol.read_text())["set"] if protocol.is_file() else []
-        if held != args.set:
-            made, asked = " ".join(held) or "(none)", " ".join(args.set) or "(none)"
-            parser.error(f"{out} was made with --set {made}, not {asked}")
+    reads = done is not None or args.page_only
+    hold_protocol(parser, out, args.set, reads, writes=not args.page_only)
     if not args.page_only:
-        protocol.write_text(json.dumps({"set": args.set}) + "\n")
         csv = out / "episodes.csv"
         run(args.family, args.count, lams, covers, args.spacing, args.min_gain, csv, done,
             args.set)  # fmt: skip

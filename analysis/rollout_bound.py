@@ -22,6 +22,7 @@ mapped, with a paired bootstrap 95 % interval, read from ``episodes.csv``).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -215,6 +216,31 @@ def output(parser: argparse.ArgumentParser, args) -> tuple[Path, pd.DataFrame | 
     if not args.page_only:
         out.mkdir(parents=True, exist_ok=True)
     return out, pd.read_csv(out / "episodes.csv") if args.resume else None
+
+
+def add_set_arg(parser: argparse.ArgumentParser) -> None:
+    """``--set KEY=VALUE`` (repeatable): changes to the benchmark's config."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a change to the benchmark's config, e.g. env.lidar.max_range=2 (repeatable)",
+    )
+
+
+def hold_protocol(parser: argparse.ArgumentParser, out: Path, changes: list[str],
+                  reads: bool, writes: bool) -> None:  # fmt: skip
+    """Keep ``--set``'s ``changes`` in ``out/protocol.json``: a parser error when rows are
+    read (``reads``) that were made with other changes; written when rows are made."""
+    protocol = out / "protocol.json"
+    if reads:
+        held = json.loads(protocol.read_text())["set"] if protocol.is_file() else []
+        if held != changes:
+            made, asked = " ".join(held) or "(none)", " ".join(changes) or "(none)"
+            parser.error(f"{out} was made with --set {made}, not {asked}")
+    if writes:
+        protocol.write_text(json.dumps({"set": changes}) + "\n")
 
 
 def main(argv: list[str] | None = None) -> None:

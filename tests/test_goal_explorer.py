@@ -283,6 +283,36 @@ def test_hand_scores_only_refuses_unknown_scores_and_a_missing_episodes_file(tmp
     assert "which does not exist" in capsys.readouterr().err
 
 
+def test_hand_scores_take_their_scores_and_keep_their_config_changes(tmp_path, capsys):
+    """``--scores`` reads ``NAME:WEIGHT`` (negative weights too), the nearest goal first;
+    rows made with ``--set`` are not rebuilt or replaced without the same changes."""
+
+    hs = _script("hand_scores")
+    assert hs.parse_scores("tour:0.5,size:-0.5") == [
+        ("nearest", 0.0), ("tour", 0.5), ("size", -0.5)]  # fmt: skip
+    assert hs.parse_scores("size:1,nearest:0") == [("nearest", 0.0), ("size", 1.0)]
+    for bad, says in [("walk:1", "unknown score 'walk'"), ("tour:x", "is not a number")]:
+        with pytest.raises(SystemExit):
+            hs.main(["--scores", bad, "--out", str(tmp_path)])
+        assert says in capsys.readouterr().err
+    rows = [("nearest", 0.0, "a", 1, 10.0), ("size", -0.5, "a", 1, 9.0)]
+    (tmp_path / "rooms").mkdir()
+    pd.DataFrame(rows, columns=["score", "weight", "floorplan", "success", "path_m"]).to_csv(
+        tmp_path / "rooms" / "episodes.csv", index=False
+    )
+    (tmp_path / "rooms" / "protocol.json").write_text('{"set": ["env.lidar.max_range=2"]}')
+    with pytest.raises(SystemExit):
+        hs.main(["--page-only", "--out", str(tmp_path)])
+    assert "made with --set env.lidar.max_range=2, not (none)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        hs.main(["--only", "size", "--scores", "size:-0.5", "--out", str(tmp_path)])
+    assert "not (none)" in capsys.readouterr().err
+    hs.main(["--page-only", "--set", "env.lidar.max_range=2", "--out", str(tmp_path)])
+    page = (tmp_path / "rooms" / "README.md").read_text()
+    assert "changed by `env.lidar.max_range=2`" in page
+    assert "| size | -0.5 | 1/1 | 0.900 (0.900–0.900) |" in page
+
+
 def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the_run(
     monkeypatch,
 ):
