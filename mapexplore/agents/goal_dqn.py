@@ -31,6 +31,12 @@ class GoalDQNParams:
     """Hyper-parameters; field names match ``conf/algo/goal_dqn.yaml``."""
 
     hidden: int = 128
+    #: the Q-network: "deepsets" (each goal against the pooled others) or "attention" (each
+    #: goal attends to every other, their relative positions included)
+    scorer: str = "deepsets"
+    #: attention only: encoder layers and heads
+    attention_layers: int = 2
+    attention_heads: int = 4
     path_prior: float = 1.0
     lr: float = 3e-4
     tau: float = 0.01
@@ -57,6 +63,13 @@ class GoalDQNParams:
     def __post_init__(self) -> None:
         if self.max_candidates < 1 or self.decide_every < 1:
             raise ValueError("max_candidates and decide_every must be at least 1")
+        if self.scorer not in SCORERS:
+            raise ValueError(f"scorer must be one of {', '.join(SCORERS)}, not {self.scorer!r}")
+        if self.scorer == "attention" and self.hidden % self.attention_heads:
+            raise ValueError(
+                f"hidden ({self.hidden}) must be a multiple of attention_heads "
+                f"({self.attention_heads})"
+            )
 
 
 class CandidateScorer(torch.nn.Module):
@@ -91,6 +104,62 @@ class CandidateScorer(torch.nn.Module):
         return self.head(torch.cat([e, ctx], -1)).squeeze(-1) - prior
 
 
+class AttentionScorer(torch.nn.Module):
+    """Q-values as :class:`CandidateScorer`'s, with attention among the goals in place of the
+    pooled context: each slot's embedding (its features and its goal's egocentric position)
+    passes through a transformer encoder in which it attends to every goal (empty slots
+    masked as keys), as ARiADNE's encoder attends among its graph's nodes. A goal's value can
+    thus depend on where the other goals lie: whether taking it leaves one behind."""
+
+    def __init__(self, k: int, f: int, hidden: int, path_prior: float = 1.0, layers: int = 2,
+                 heads: int = 4, device=None):  # fmt: skip
+        from mapexplore.envs.decision import CANDIDATE_FEATURES, FEATURE_SCALE_M
+
+        super().__init__()
+        self.k, self.f, self.path_prior = k, f, float(path_prior)
+        self._path = CANDIDATE_FEATURES.index("path_m")
+        self._turn = CANDIDATE_FEATURES.index("turn")
+        self._straight = CANDIDATE_FEATURES.index("straight_m")
+        self._scale = FEATURE_SCALE_M
+        self.embed = MLP(in_features=f + 2, out_features=hidden, num_cells=[hidden],
+                         activation_class=torch.nn.ReLU, device=device)  # fmt: skip
+        layer = torch.nn.TransformerEncoderLayer(
+            hidden, heads, dim_feedforward=2 * hidden, dropout=0.0, batch_first=True,
+            device=device,
+        )  # fmt: skip
+        self.encoder = torch.nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
+        self.head = MLP(in_features=hidden, out_features=1, num_cells=[hidden],
+                        activation_class=torch.nn.ReLU, device=device)  # fmt: skip
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        x = observation.unflatten(-1, (self.k, self.f))
+        batch = x.shape[:-2]
+        x = x.reshape(-1, self.k, self.f)
+        angle = torch.pi * x[..., self._turn]
+        dist = x[..., self._straight]
+        xy = torch.stack([dist * torch.cos(angle), dist * torch.sin(angle)], -1)
+        empty = x[..., 0] < 0.5
+        empty[:, 0] &= ~empty.all(-1)  # a row without goals attends to its first slot
+        h = self.encoder(torch.relu(self.embed(torch.cat([x, xy], -1))),
+                         src_key_padding_mask=empty)  # fmt: skip
+        prior = self.path_prior * self._scale * x[..., self._path]
+        return (self.head(h).squeeze(-1) - prior).reshape(*batch, self.k)
+
+
+#: The Q-networks ``algo.scorer`` names.
+SCORERS = {"deepsets": CandidateScorer, "attention": AttentionScorer}
+
+
+def make_scorer(params: GoalDQNParams, f: int, device=None) -> torch.nn.Module:
+    """The Q-network ``params.scorer`` names, for ``params.max_candidates`` slots of ``f``
+    features."""
+    k = params.max_candidates
+    if params.scorer == "attention":
+        return AttentionScorer(k, f, params.hidden, params.path_prior,
+                               params.attention_layers, params.attention_heads, device)  # fmt: skip
+    return CandidateScorer(k, f, params.hidden, params.path_prior, device)
+
+
 class GoalDQNAgent(QLearner):
     """Candidate scorer, masked epsilon-greedy exploration, DQN loss and target network."""
 
@@ -103,7 +172,7 @@ class GoalDQNAgent(QLearner):
         k, f = params.max_candidates, len(CANDIDATE_FEATURES)
         if obs_dim != k * f:
             raise ValueError(f"a goal observation has {k} x {f} values, got {obs_dim}")
-        self.scorer = net = CandidateScorer(k, f, params.hidden, params.path_prior, device)
+        self.scorer = net = make_scorer(params, f, device)
         one = Categorical(k, shape=(), dtype=torch.int64, device=device)  # one robot's
         self.qnet = QValueActor(net, in_keys=["observation"], spec=one,
                                 action_mask_key="action_mask")  # fmt: skip
