@@ -243,12 +243,62 @@ def test_the_rescuer_takes_the_nearest_goal_while_the_map_does_not_grow():
     assert x.choose(cands) == 2
 
 
-def test_a_goal_explorer_without_slots_is_one_line(tmp_path):
-    proc = run_app("algo=goal_dqn", "algo.max_candidates=0", "budget=explorer_smoke",
+@pytest.mark.parametrize(
+    "override, says",
+    [
+        ("algo.max_candidates=0", "max_candidates and decide_every must be at least 1"),
+        ("algo.scorer=transformer", "scorer must be one of deepsets, attention, not 'transformer'"),
+        ("algo.attention_heads=3", "hidden (128) must be a multiple of attention_heads (3)"),
+    ],
+)
+def test_a_bad_goal_explorer_is_one_line(tmp_path, override, says):
+    scorer = () if "scorer" in override else ("algo.scorer=attention",)
+    proc = run_app("algo=goal_dqn", override, *scorer, "budget=explorer_smoke",
                    f"hydra.run.dir={tmp_path / 'run'}")  # fmt: skip
     text = proc.stderr + proc.stdout
     assert proc.returncode == 2 and "Traceback" not in text, text[-2000:]
-    assert "bad value in algo: max_candidates and decide_every must be at least 1" in text
+    assert f"bad value in algo: {says}" in text
+
+
+def test_the_attention_scorer_sees_every_goal_and_none_of_the_empty_slots():
+    """``algo.scorer=attention``: the slots' order does not matter (their values move with
+    them), empty slots change no goal's value, a row without goals stays finite, and a goal's
+    value depends on where the other goals lie."""
+    from mapexplore.agents.goal_dqn import AttentionScorer, make_scorer
+
+    torch.manual_seed(0)
+    k, f = 6, len(CANDIDATE_FEATURES)
+    net = make_scorer(GoalDQNParams(scorer="attention", hidden=32, max_candidates=k), f)
+    assert isinstance(net, AttentionScorer)
+    x = torch.rand(2, 3, k, f)
+    x[..., 0] = torch.tensor([1.0, 1, 1, 1, 0, 0])
+    q = net(x.flatten(-2))
+    assert q.shape == (2, 3, k) and torch.isfinite(q).all()
+    perm = torch.tensor([3, 0, 5, 1, 4, 2])
+    assert torch.allclose(net(x[..., perm, :].flatten(-2)), q[..., perm], atol=1e-5)
+    y = x.clone()
+    y[..., 4:, 1:] = torch.rand(2, 3, 2, f - 1)  # other features in the empty slots
+    assert torch.allclose(net(y.flatten(-2))[..., :4], q[..., :4], atol=1e-5)
+    moved = x.clone()
+    moved[..., 3, CANDIDATE_FEATURES.index("turn")] += 0.5  # goal 3 elsewhere
+    assert not torch.allclose(net(moved.flatten(-2))[..., 0], q[..., 0], atol=1e-4)
+    empty = torch.zeros(1, k * f)
+    assert torch.isfinite(net(empty)).all()
+
+
+def test_an_attention_explorer_trains_and_its_checkpoint_tests_a_built_in_plan(tmp_path):
+    out = tmp_path / "run"
+    proc = run_app(*EXPLORER, "algo.scorer=attention", "train.num_envs=2", "budget.max_steps=60",
+                   f"hydra.run.dir={out}")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    saved = torch.load(out / "latest.pt", weights_only=False)
+    assert saved["config"]["algo"]["scorer"] == "attention"
+    assert any(".encoder.layers.1.self_attn." in name for name in saved["agent"]["loss"])
+    ev = run_app("mode=eval", f"checkpoint={out / 'latest.pt'}", "env.floorplan=maze",
+                 "budget=smoke", "budget.max_steps=200",
+                 f"hydra.run.dir={tmp_path / 'ev'}")  # fmt: skip
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    assert _rows(tmp_path / "ev")[0]["floorplan"] == "maze"
 
 
 def test_hand_scores_rank_by_path_and_their_page_reads_the_episodes():
