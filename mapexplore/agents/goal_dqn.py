@@ -4,7 +4,8 @@ The env is a :class:`~mapexplore.envs.decision.DecisionEnv`: one step is one goa
 the frontier explorer's planner and pure pursuit drive there. The Q-network scores every
 candidate slot from its features and a context pooled over all candidates (a DeepSets
 network: a shared embedding per candidate, the masked mean and max of the embeddings, a
-shared head), so it sees each goal against the others. Empty slots are masked
+shared head), so it sees each goal against the others; ``algo.scorer=attention`` lets each
+goal attend to every other instead (:class:`AttentionScorer`). Empty slots are masked
 (``action_mask``) in the greedy choice, in epsilon-greedy exploration and in the target's
 max (TorchRL's ``QValueActor`` and ``EGreedyModule`` read the mask).
 
