@@ -29,6 +29,18 @@ def _config(run: Path) -> dict:
     return yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
 
 
+#: Command-line overrides a page does not repeat: the experiment and budget it names, the
+#: seed of each run, and settings that change no result.
+_UNNAMED = ("seed=", "+experiment=", "budget=", "threads=", "hydra", "logger=")
+
+
+def changes(run: Path) -> list[str]:
+    """The run's command-line overrides that change its experiment's config (its seed and
+    launcher settings left out)."""
+    overrides = yaml.safe_load((run / ".hydra" / "overrides.yaml").read_text()) or []
+    return [o for o in overrides if not o.startswith(_UNNAMED)]
+
+
 @cache
 def reference(plan_name: str, run: Path) -> dict:
     """The nearest-frontier explorer on ``plan_name`` from its first start, with ``run``'s
@@ -157,7 +169,8 @@ def _md(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def page(runs: pd.DataFrame, study: str, algo: str, budget: str, lidar: dict) -> str:
+def page(runs: pd.DataFrame, study: str, algo: str, budget: str, lidar: dict,
+         changed=()) -> str:  # fmt: skip
     ratio = runs.path_ratio
     spread = f"{ratio.mean():.3f} (range {ratio.min():.3f}–{ratio.max():.3f})"
     if ratio.isna().all():
@@ -165,7 +178,8 @@ def page(runs: pd.DataFrame, study: str, algo: str, budget: str, lidar: dict) ->
     return "\n".join([
         f"# `algo={algo}` on generated plans, budget `{budget}`",
         "",
-        f"Runs of `+experiment={study} budget={budget}` ({len(runs)} "
+        f"Runs of `+experiment={study} budget={budget}{''.join(' ' + c for c in changed)}` "
+        f"({len(runs)} "
         f"seed{'s' if len(runs) != 1 else ''}; how they were "
         "made: [COMMANDS.md](COMMANDS.md)). Each trained on `gen:rooms/train` and was tested "
         "during and after training on `gen:rooms/val` plans from their first starts, with a "
@@ -196,9 +210,10 @@ def main(argv=None) -> None:
             "trajectory_length_m", "actions", "ref_success", "ref_path_m"]  # fmt: skip
     tests[keep].to_csv(args.out / "val_tests.csv", index=False)
     curves(runs, tests, train, args.out)
-    config = _config(finished_runs(args.sweep)[0])
+    first = finished_runs(args.sweep)[0]
+    config = _config(first)
     names = config["study"], config["algo"]["name"], config["budget"]["name"]
-    text = page(runs, *names, config["env"]["lidar"])
+    text = page(runs, *names, config["env"]["lidar"], changes(first))
     (args.out / "README.md").write_text(text)
     print((args.out / "README.md").read_text())
 

@@ -171,10 +171,10 @@ def test_training_on_generated_plans_tests_on_the_val_split_and_resumes(tmp_path
     run = pd.read_csv(tmp_path / "page" / "runs.csv").iloc[0]
     assert run.best_by == "path" and run.best_frames == best
     assert (tmp_path / "page" / "curves.png").is_file()
-    assert (
-        "with a 3.5 m lidar (range noise σ = 0.015 m)"
-        in (tmp_path / "page" / "README.md").read_text()
-    )
+    text = (tmp_path / "page" / "README.md").read_text()
+    assert "with a 3.5 m lidar (range noise σ = 0.015 m)" in text
+    # the page's command names the run's changes to the experiment, not its seed
+    assert "budget=explorer_smoke train.num_envs=2 budget.max_steps=60 train.best_by=path`" in text
     ev = run_app("mode=eval", f"checkpoint={out / 'latest.pt'}", "env.floorplan=maze",
                  "budget=smoke", "budget.max_steps=200",
                  f"hydra.run.dir={tmp_path / 'ev'}")  # fmt: skip
