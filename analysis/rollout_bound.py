@@ -131,17 +131,19 @@ def make(cfg, params, plan: str):
 
 def config(overrides: list[str] | tuple[str, ...] = ()):
     """The unseen-plans benchmark's config with ``algo=goal_dqn`` and ``overrides`` (Hydra's
-    ``KEY=VALUE``), and the algo's params."""
+    ``KEY=VALUE``), and the algo's params read from it (so ``algo.*`` overrides apply)."""
     from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
 
     from mapexplore.__main__ import CONFIG_PATH
-    from mapexplore.agents.goal_dqn import GoalDQNParams
     from mapexplore.config import register_resolvers
+    from mapexplore.policies import agent_classes
 
     register_resolvers()
     with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
         cfg = compose("config", overrides=["+experiment=unseen_plans", "algo=goal_dqn", *overrides])
-    return cfg, GoalDQNParams()
+    _, _, params = agent_classes(OmegaConf.to_container(cfg.algo, resolve=True), "algo")
+    return cfg, params
 
 
 def run(family: str, count: int, ks, out: Path | None = None, done=None) -> pd.DataFrame:

@@ -401,6 +401,19 @@ def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the
     assert "| 3 | 2 | 1/2 | 0.900 (0.900–0.900) | 40 |" in rb.page(episodes, "rooms")
 
 
+def test_the_scripts_config_changes_reach_the_explorers_params():
+    """``--set algo.KEY=VALUE`` of the analysis scripts changes the goal explorer's params,
+    not only the config beside them."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "analysis"))
+    from rollout_bound import config
+
+    cfg, params = config(["algo.decide_when_seen=false", "env.lidar.max_range=2"])
+    assert params.decide_when_seen is False and cfg.env.lidar.max_range == 2
+    assert config([])[1].decide_when_seen is True
+
+
 def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path, capsys):
     """``--resume`` runs only the ``(k, plan)`` rows an episodes file lacks; it and
     ``--page-only`` refuse a folder without one."""
