@@ -2,7 +2,7 @@
 nearest-frontier explorer improved by rollout, with the simulator as its oracle.
 
     python analysis/rollout_bound.py --family rooms --count 10 \
-        --out analysis/results/explorer/rollout_bound
+        --out analysis/results/explorer/rollout_bound [--set env.lidar.max_range=2]
 
 At every decision the rollout explorer tries each of the ``k`` nearest goals in a copy of the
 whole simulation (env, SLAM map, noise generators, explorer), drives the rest of the episode
@@ -17,6 +17,9 @@ sensor and T, the first start, one episode, on the first ``count`` plans of the 
 ``val`` split. Writes ``episodes.csv`` (one row per ``k`` and plan: success, path, decisions,
 rollouts) and ``README.md`` (each ``k``'s path over nearest frontier's on the plans both
 mapped, with a paired bootstrap 95 % interval, read from ``episodes.csv``).
+``--set KEY=VALUE`` changes the benchmark's config for every ``k`` (such as the lidar's
+range); the changes are kept in ``protocol.json``, and ``--resume`` or ``--page-only`` refuse
+a folder made with others.
 """
 
 from __future__ import annotations
@@ -146,13 +149,15 @@ def config(overrides: list[str] | tuple[str, ...] = ()):
     return cfg, params
 
 
-def run(family: str, count: int, ks, out: Path | None = None, done=None) -> pd.DataFrame:
-    """The episodes; each row is written to ``out`` (a CSV) as soon as it is made. The rows
-    of ``done`` (a frame of earlier rows) are kept, and their ``(k, plan)`` not run again."""
+def run(family: str, count: int, ks, out: Path | None = None, done=None,
+        overrides=()) -> pd.DataFrame:  # fmt: skip
+    """The episodes, with the benchmark's config changed by ``overrides``; each row is
+    written to ``out`` (a CSV) as soon as it is made. The rows of ``done`` (a frame of
+    earlier rows) are kept, and their ``(k, plan)`` not run again."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     torch.set_num_threads(1)
-    cfg, params = config()
+    cfg, params = config(overrides)
     rows = [] if done is None else done.to_dict("records")
     have = {(r["k"], r["floorplan"]) for r in rows}
     for i in range(count):
@@ -174,14 +179,16 @@ def run(family: str, count: int, ks, out: Path | None = None, done=None) -> pd.D
     return pd.DataFrame(rows)
 
 
-def page(episodes: pd.DataFrame, family: str) -> str:
+def page(episodes: pd.DataFrame, family: str, overrides=()) -> str:
     ref = episodes[episodes["k"] == 1].set_index("floorplan")
+    changed = [f"The benchmark's config changed by `{' '.join(overrides)}`."] if overrides else []
     lines = [
         f"# Rollout with foresight on `{family}` val plans",
         "",
         "Made by `analysis/rollout_bound.py` (see its docstring for the protocol); one episode",
         "per plan, the first plans of the split in order, so each interval is over plans.",
         "`k = 1` is nearest frontier; rollouts: the mean number of copies driven a plan.",
+        *changed,
         "",
         "| k (goals tried) | plans | at C | path / nearest frontier's (95 % CI) | rollouts |",
         "| --- | --- | --- | --- | --- |",
@@ -251,12 +258,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--count", type=int, default=10)
     parser.add_argument("--k", default="1,3", help="goals tried at a decision (comma-separated)")
     add_output_args(parser)
+    add_set_arg(parser)
     args = parser.parse_args(argv)
     ks = sorted({int(k) for k in args.k.split(",")} | {1})
     out, done = output(parser, args)
+    hold_protocol(parser, out, args.set, done is not None or args.page_only, not args.page_only)
     if not args.page_only:
-        run(args.family, args.count, ks, out / "episodes.csv", done)
-    (out / "README.md").write_text(page(pd.read_csv(out / "episodes.csv"), args.family))
+        run(args.family, args.count, ks, out / "episodes.csv", done, args.set)
+    episodes = pd.read_csv(out / "episodes.csv")
+    (out / "README.md").write_text(page(episodes, args.family, args.set))
 
 
 if __name__ == "__main__":
