@@ -416,7 +416,7 @@ def test_the_scripts_config_changes_reach_the_explorers_params():
 
 def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path, capsys):
     """``--resume`` runs only the ``(k, plan)`` rows an episodes file lacks; it and
-    ``--page-only`` refuse a folder without one."""
+    ``--page-only`` refuse a folder without one, or one made with other ``--set`` changes."""
 
     rb = _script("rollout_bound")
     for flag in ("--resume", "--page-only"):
@@ -431,6 +431,16 @@ def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path
     rows = rb.run("rooms", 1, [1], out, done)  # nothing left to run: no episode is driven
     assert rows.to_dict("records") == done.to_dict("records")
     assert not out.exists()
+    (tmp_path / "rooms").mkdir()
+    done.to_csv(tmp_path / "rooms" / "episodes.csv", index=False)
+    (tmp_path / "rooms" / "protocol.json").write_text('{"set": ["env.lidar.max_range=2"]}')
+    for flag in ("--resume", "--page-only"):
+        with pytest.raises(SystemExit):
+            rb.main([flag, "--out", str(tmp_path)])
+        err = capsys.readouterr().err
+        assert "was made with --set env.lidar.max_range=2, not (none)" in err, err
+    rb.main(["--page-only", "--set", "env.lidar.max_range=2", "--out", str(tmp_path)])
+    assert "changed by `env.lidar.max_range=2`" in (tmp_path / "rooms" / "README.md").read_text()
 
 
 def test_known_plan_route_sees_up_to_walls_and_range_and_tours_shortest_first(
