@@ -414,6 +414,19 @@ def test_the_scripts_config_changes_reach_the_explorers_params():
     assert config([])[1].decide_when_seen is True
 
 
+def _refuses_other_changes(main, out, rows: pd.DataFrame, capsys) -> None:
+    """A script's ``main`` refuses ``--resume`` and ``--page-only`` without ``--set`` on a
+    `rooms` folder of ``rows`` made with ``--set env.lidar.max_range=2``."""
+    (out / "rooms").mkdir()
+    rows.to_csv(out / "rooms" / "episodes.csv", index=False)
+    (out / "rooms" / "protocol.json").write_text('{"set": ["env.lidar.max_range=2"]}')
+    for flag in ("--resume", "--page-only"):
+        with pytest.raises(SystemExit):
+            main([flag, "--out", str(out)])
+        err = capsys.readouterr().err
+        assert "was made with --set env.lidar.max_range=2, not (none)" in err, err
+
+
 def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path, capsys):
     """``--resume`` runs only the ``(k, plan)`` rows an episodes file lacks; it and
     ``--page-only`` refuse a folder without one, or one made with other ``--set`` changes."""
@@ -431,14 +444,7 @@ def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path
     rows = rb.run("rooms", 1, [1], out, done)  # nothing left to run: no episode is driven
     assert rows.to_dict("records") == done.to_dict("records")
     assert not out.exists()
-    (tmp_path / "rooms").mkdir()
-    done.to_csv(tmp_path / "rooms" / "episodes.csv", index=False)
-    (tmp_path / "rooms" / "protocol.json").write_text('{"set": ["env.lidar.max_range=2"]}')
-    for flag in ("--resume", "--page-only"):
-        with pytest.raises(SystemExit):
-            rb.main([flag, "--out", str(tmp_path)])
-        err = capsys.readouterr().err
-        assert "was made with --set env.lidar.max_range=2, not (none)" in err, err
+    _refuses_other_changes(rb.main, tmp_path, done, capsys)
     rb.main(["--page-only", "--set", "env.lidar.max_range=2", "--out", str(tmp_path)])
     assert "changed by `env.lidar.max_range=2`" in (tmp_path / "rooms" / "README.md").read_text()
 
@@ -515,15 +521,8 @@ def test_known_plan_route_set_changes_the_config_and_stays_with_its_rows(
     for row in rows.to_dict("records"):
         assert row["path_m"] == done.loc[row["route"], "path_m"], row
     assert rows["path_m"].iloc[0] != wide.loc["nearest", "path_m"]  # not the 3.5 m route
-    (tmp_path / "rooms").mkdir()
     row = {"route": "nearest", "floorplan": "gen:rooms/val/0", "success": 1, "path_m": 1.5}
-    pd.DataFrame([row]).to_csv(tmp_path / "rooms" / "episodes.csv", index=False)
-    (tmp_path / "rooms" / "protocol.json").write_text('{"set": ["env.lidar.max_range=2"]}')
-    for flag in ("--resume", "--page-only"):
-        with pytest.raises(SystemExit):
-            kpr.main([flag, "--out", str(tmp_path)])
-        err = capsys.readouterr().err
-        assert "was made with --set env.lidar.max_range=2, not (none)" in err, err
+    _refuses_other_changes(kpr.main, tmp_path, pd.DataFrame([row]), capsys)
 
 
 def test_known_plan_routes_repeat_their_committed_rows(monkeypatch):
