@@ -147,8 +147,8 @@ class AttentionScorer(torch.nn.Module):
         return (self.head(h).squeeze(-1) - prior).reshape(*batch, self.k)
 
 
-#: The Q-networks ``algo.scorer`` names.
-SCORERS = {"deepsets": CandidateScorer, "attention": AttentionScorer}
+#: The Q-networks ``algo.scorer`` names (:class:`CandidateScorer`, :class:`AttentionScorer`).
+SCORERS = ("deepsets", "attention")
 
 
 def make_scorer(params: GoalDQNParams, f: int, device=None) -> torch.nn.Module:
