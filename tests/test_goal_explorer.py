@@ -537,3 +537,58 @@ def test_known_plan_routes_repeat_their_committed_rows(monkeypatch):
     for row in rows.to_dict("records"):
         assert row["success"] == 1
         assert row["path_m"] == done.loc[row["route"], "path_m"], row
+
+
+def _labels_script(monkeypatch):
+    """``analysis/rollout_labels.py``, with ``rollout_bound`` importable by name (its explorer
+    class pickles by name)."""
+    import sys
+
+    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
+    monkeypatch.setitem(sys.modules, "rollout_bound", _script("rollout_bound"))
+    return _script("rollout_labels")
+
+
+def test_rollout_labels_leave_the_nearest_route_as_it_is_and_price_the_second_goal(monkeypatch):
+    """``analysis/rollout_labels.py``: labelling drives copies only, so the episode's route
+    is nearest frontier's; each label prices goal 0 by that route and goal 1 by a copy that
+    reached C, and holds an observation with both goals in it."""
+    rl = _labels_script(monkeypatch)
+    rb = __import__("rollout_bound")
+    cfg, params = rb.config()
+    labels = rl.label_plan(cfg, params, "gen:rooms/train/1", 2, 0.3, 0)
+    env, explorer, steps = rb.make(cfg, params, "gen:rooms/train/1")
+    with torch.no_grad():
+        explorer.reset()
+        success, path = rb.drive(env, explorer, env.reset(), steps)
+    n = len(labels["obs"])
+    assert success and labels["episode_success"] and labels["episode_path_m"] == path
+    assert 0 < n < labels["decisions"] and labels["path_m"].shape == (n, 2)
+    assert (labels["path_m"][:, 0] == path).all() and labels["success"].all()
+    assert labels["mask"][:, :2].all() and labels["obs"].shape == (n, 16 * len(CANDIDATE_FEATURES))
+    assert (labels["path_m"][:, 1] != path).any()  # some second goal changes the route
+
+
+def test_a_fit_to_rollout_labels_learns_which_goal_the_rollout_takes(monkeypatch):
+    """``analysis/fit_rollout_labels.py`` fits the scorer to labels whose second goal is the
+    shorter route when the first goal has little unknown near it: on held-out plans it
+    picks the shorter goal and saves most of what the labels' best choice saves."""
+    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
+    fr = _script("fit_rollout_labels")
+    g = torch.Generator().manual_seed(0)
+    n, k, f = 1000, 16, len(CANDIDATE_FEATURES)
+    x = torch.zeros(n, k, f)
+    x[:, :4, 0] = 1.0
+    x[:, :4, 1:] = torch.rand(n, 4, f - 1, generator=g)
+    x[:, :4, CANDIDATE_FEATURES.index("path_m")] = torch.sort(x[:, :4, 1], -1).values
+    near = x[:, 0, CANDIDATE_FEATURES.index("unknown_near")]
+    second = 20.0 + torch.where(near < 0.5, -1.0, 1.0)
+    data = {"obs": x.flatten(1), "mask": x[..., 0] > 0,
+            "path_m": torch.stack([torch.full((n,), 20.0), second], 1).double(),
+            "success": torch.ones(n, 2, dtype=torch.bool), "plan": torch.arange(n) % 10,
+            "plans": 10}  # fmt: skip
+    scorer, m = fr.fit(data, GoalDQNParams(hidden=32), seed=0, epochs=300, lr=3e-3)
+    assert m["labels"] == 200 and m["train_labels"] == 800
+    assert m["agree"] > 0.9 and m["saved_m"] > 0.8 * m["best_m"] > 0
+    q = fr.FirstSlots(scorer, 2)(data["obs"][:5])
+    assert (q[:, 2:] == -1e9).all() and q.shape == (5, k)
