@@ -11,7 +11,8 @@ so that its value of goal 0 minus its value of goal ``j`` is goal ``j``'s path m
 0's (Huber loss, labels where every tried goal reached C): it learns which of the ``k``
 goals the rollout would take, and by how much, from the candidate features alone. Every
 fifth labelled plan is held out (``check``); the fit keeps the epoch whose choice saves the
-most path on them. On ``check``, ``saved_m`` is the mean path (m) a decision's choice saves
+most path on them, and the margin of :data:`MARGINS` by which another goal must beat the
+nearest one to be chosen. On ``check``, ``saved_m`` is the mean path (m) a decision's choice saves
 over the nearest goal's, where the rollout's own choice saves ``best_m``; ``agree`` is the
 share of decisions whose goals differ by more than 5 cm on which it picks the shorter.
 
@@ -52,29 +53,37 @@ def load(folder: Path) -> dict:
     return out
 
 
-class FirstSlots(torch.nn.Module):
-    """``scorer``'s values with every slot past the first ``k`` ruled out."""
+#: The margins (m) by which another goal must beat the nearest one to be chosen; the fit
+#: keeps the one that saves most on ``check``.
+MARGINS = (0.0, 0.05, 0.1, 0.2, 0.4, 0.8)
 
-    def __init__(self, scorer: torch.nn.Module, k: int) -> None:
+
+class FirstSlots(torch.nn.Module):
+    """``scorer``'s values with every slot past the first ``k`` ruled out, and the nearest
+    goal's raised by ``margin`` (m)."""
+
+    def __init__(self, scorer: torch.nn.Module, k: int, margin: float = 0.0) -> None:
         super().__init__()
-        self.scorer, self.k = scorer, int(k)
+        self.scorer, self.k, self.margin = scorer, int(k), float(margin)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         q = self.scorer(obs)
-        return torch.cat([q[..., : self.k], torch.full_like(q[..., self.k :], -1e9)], -1)
+        rest = torch.full_like(q[..., self.k :], -1e9)
+        return torch.cat([q[..., :1] + self.margin, q[..., 1 : self.k], rest], -1)
 
 
-def picks(scorer: torch.nn.Module, obs, mask, k: int) -> torch.Tensor:
-    """The slot among the first ``k`` goals that ``scorer`` values most."""
+def picks(scorer: torch.nn.Module, obs, mask, k: int, margin: float = 0.0) -> torch.Tensor:
+    """The slot among the first ``k`` goals that ``scorer`` values most, the nearest goal's
+    value raised by ``margin``."""
     with torch.no_grad():
-        q = scorer(obs)[:, :k]
+        q = FirstSlots(scorer, k, margin)(obs)[:, :k]
     return torch.where(mask[:, :k], q, -torch.inf).argmax(-1)
 
 
-def metrics(scorer, data: dict, rows: torch.Tensor) -> dict:
+def metrics(scorer, data: dict, rows: torch.Tensor, margin: float = 0.0) -> dict:
     """``saved_m``, ``best_m`` and ``agree`` (module docstring) over ``rows``."""
     path, k = data["path_m"][rows], data["path_m"].shape[1]
-    pick = picks(scorer, data["obs"][rows], data["mask"][rows], k)
+    pick = picks(scorer, data["obs"][rows], data["mask"][rows], k, margin)
     chosen = path.gather(1, pick[:, None]).squeeze(1)
     clear = path.max(1).values - path.min(1).values > 0.05
     shorter = path.argmin(1)
@@ -84,6 +93,7 @@ def metrics(scorer, data: dict, rows: torch.Tensor) -> dict:
         "best_m": float((path[:, 0] - path.min(1).values).mean()),
         "agree": float((pick[clear] == shorter[clear]).float().mean()) if clear.any() else 0.0,
         "picks_other": float((pick != 0).float().mean()),
+        "margin": float(margin),
     }
 
 
@@ -110,7 +120,8 @@ def fit(data: dict, params, seed: int, epochs: int = 400, lr: float = 1e-3):
         optim.zero_grad()
         loss.backward()
         optim.step()
-        m = metrics(scorer, data, check_rows)
+        m = max((metrics(scorer, data, check_rows, x) for x in MARGINS),
+                key=lambda m: m["saved_m"])  # fmt: skip
         if best is None or m["saved_m"] > best["saved_m"]:
             best = {**m, "loss": float(loss.detach())}
             best_state = {k: v.clone() for k, v in scorer.state_dict().items()}
@@ -157,20 +168,21 @@ def page(fits: pd.DataFrame, episodes: pd.DataFrame, protocol: dict, family: str
         f"# Rollout labels fitted, tested on `{family}` val plans",
         "",
         "Made by `analysis/fit_rollout_labels.py` (see its docstring); labels from "
-        f"{data['plans']} train plans, k = {protocol['k']}, share {protocol['share']}; "
+        f"{data['plans']} train plans, k = {protocol['k']}, {protocol['per_plan']} a plan; "
         f"changes to the benchmark: `{changed}`. One episode a plan, so intervals are over "
         "plans; one fit a seed.",
         "",
-        "| fit seed | train labels | check labels | agree | saved / decision (m) | "
-        "rollout's (m) | path / nearest goal's (95 % CI) | at C |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| fit seed | train labels | check labels | margin (m) | agree | other goal taken | "
+        "saved / decision (m) | rollout's (m) | path / nearest goal's (95 % CI) | at C |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for _, f in fits.iterrows():
         t = episodes[episodes["policy"] == f"fit-{int(f['seed'])}"].set_index("floorplan")
         r, lo, hi = paired_ratio(t, ref)
         lines.append(
             f"| {int(f['seed'])} | {int(f['train_labels'])} | {int(f['labels'])} | "
-            f"{f['agree']:.3f} | {f['saved_m']:.4f} | {f['best_m']:.4f} | "
+            f"{f['margin']:g} | {f['agree']:.3f} | {f['picks_other']:.3f} | "
+            f"{f['saved_m']:.4f} | {f['best_m']:.4f} | "
             f"{r:.3f} ({lo:.3f}–{hi:.3f}) | {int(t['success'].sum())}/{len(t)} |"
         )
     lines.append(f"\nThe nearest goal reached C on {int(ref['success'].sum())}/{len(ref)} plans.")
@@ -205,7 +217,7 @@ def main(argv: list[str] | None = None) -> None:
         torch.save(scorer.state_dict(), args.out / f"scorer-{seed}.pt")
         fits.append({"seed": seed, **m})
         print(fits[-1], flush=True)
-        policies[f"fit-{seed}"] = FirstSlots(scorer.eval(), protocol["k"])
+        policies[f"fit-{seed}"] = FirstSlots(scorer.eval(), protocol["k"], m["margin"])
     fits = pd.DataFrame(fits)
     fits.to_csv(args.out / "fits.csv", index=False)
     episodes = test(policies, family, args.count, protocol["set"])

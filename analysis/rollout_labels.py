@@ -1,22 +1,24 @@
 """Goal choices labelled by rollout: what each of the ``k`` nearest goals costs in path to C,
 measured by driving the rest of the episode in a copy of the whole simulation.
 
-    python analysis/rollout_labels.py --family rooms --plans 0:40 --share 0.25 \
+    python analysis/rollout_labels.py --family rooms --plans 0:40 --per-plan 30 \
         --out analysis/results/explorer/rollout_labels [--set env.lidar.max_range=2]
 
 The nearest-frontier explorer runs one episode on each plan of the family's ``train`` split
-(the hand scores' protocol otherwise: ``analysis/hand_scores.py``). At a random ``share`` of
-its decisions with two goals or more (seeded by the plan's index), each of goals ``1 .. k-1``
-is taken in a copy of the simulation and the nearest goal after it to the end, as
-``analysis/rollout_bound.py`` does; goal 0's route is the episode's own. A label is the
-decision's candidate observation (:func:`~mapexplore.envs.decision.candidate_features`), its
-mask, and each tried goal's path to C (m) and success: the value of each choice under the
-nearest-goal policy, which approximate policy iteration fits
-(``analysis/fit_rollout_labels.py``).
+(the hand scores' protocol otherwise: ``analysis/hand_scores.py``). At ``per_plan``
+decisions drawn at random from the episode's (seeded by the plan's index; a drawn decision
+with one goal is not labelled), each of goals ``1 .. k-1`` is taken in a copy of the
+simulation and the nearest goal after it to the end, as ``analysis/rollout_bound.py`` does;
+goal 0's route is the episode's own. A label is the decision's candidate observation
+(:func:`~mapexplore.envs.decision.candidate_features`), its mask, and each tried goal's path
+to C (m) and success: the value of each choice under the nearest-goal policy, which
+approximate policy iteration fits (``analysis/fit_rollout_labels.py``).
 
 Writes ``OUT/FAMILY/labels/<plan>.pt`` (one file a plan, written when its episode ends, so a
 stopped run loses one plan at most and ``--resume`` goes on) and ``protocol.json``
-(``--set``'s changes, ``k`` and ``share``; ``--resume`` refuses a folder made with others).
+(``--set``'s changes, ``k`` and ``per_plan``; ``--resume`` refuses a folder made with
+others). A fixed number of labels a plan keeps a plan's cost linear in its length (each
+rollout drives the rest of the episode) and weighs every plan alike.
 """
 
 from __future__ import annotations
@@ -37,12 +39,11 @@ from mapexplore.envs.decision import CANDIDATE_FEATURES, candidate_features
 
 
 class Labeller:
-    """Labels a random ``share`` of the decisions of ``explorer`` (module docstring); the
+    """Labels the decisions of ``explorer`` numbered in ``chosen`` (module docstring); the
     explorer itself always takes the nearest goal."""
 
-    def __init__(self, explorer: Scripted, k: int, share: float, steps: int, seed: int) -> None:
-        self.explorer, self.k, self.share, self.steps = explorer, int(k), float(share), int(steps)
-        self.rng = random.Random(seed)
+    def __init__(self, explorer: Scripted, k: int, chosen: set[int], steps: int) -> None:
+        self.explorer, self.k, self.chosen, self.steps = explorer, int(k), chosen, int(steps)
         self.labels: list[dict] = []
         explorer.hook, explorer.before = self.choose, self.before
 
@@ -56,7 +57,7 @@ class Labeller:
         from mapexplore.run.training import dump_snapshot, load_snapshot
 
         n = min(self.k, len(cands.goals))
-        if n > 1 and self.rng.random() < self.share:
+        if n > 1 and self.explorer.decisions in self.chosen:
             x = self.explorer
             obs, mask = candidate_features(x, cands, *x._seen, x.k, x.sensor_range)
             paths, success = [float("nan")] * self.k, [False] * self.k
@@ -73,15 +74,21 @@ class Labeller:
         return 0
 
 
-def label_plan(cfg, params, plan: str, k: int, share: float, seed: int) -> dict:
-    """One episode of the nearest goal on ``plan`` with its labels, as tensors: ``obs``
+def label_plan(cfg, params, plan: str, k: int, per_plan: int, seed: int) -> dict:
+    """One episode of the nearest goal on ``plan`` with labels at ``per_plan`` of its
+    decisions drawn with ``seed``, as tensors: ``obs``
     ``(n, K * F)``, ``mask`` ``(n, K)``, ``path_m`` and ``success`` ``(n, k)``, ``decision``
     ``(n,)``, and the episode's own ``episode_path_m``, ``episode_success``, ``decisions``."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    env, explorer, steps = make(cfg, params, plan)
-    labeller = Labeller(explorer, k, share, steps, seed)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        env, explorer, steps = make(cfg, params, plan)  # first the episode's decisions
+        explorer.reset()
+        drive(env, explorer, env.reset(), steps)
+        count = explorer.decisions
+        chosen = set(random.Random(seed).sample(range(1, count + 1), min(per_plan, count)))
+        env, explorer, steps = make(cfg, params, plan)
+        labeller = Labeller(explorer, k, chosen, steps)
         explorer.reset()
         success, path = drive(env, explorer, env.reset(), steps)
     rows = labeller.labels
@@ -107,7 +114,7 @@ def plan_file(folder: Path, plan: str) -> Path:
     return folder / (plan.replace("gen:", "").replace("/", "-") + ".pt")
 
 
-def run(family: str, plans: range, k: int, share: float, folder: Path, overrides=()) -> None:
+def run(family: str, plans: range, k: int, per_plan: int, folder: Path, overrides=()) -> None:
     """Label each plan of ``plans`` not yet in ``folder``."""
     torch.set_num_threads(1)
     cfg, params = config(overrides)
@@ -118,7 +125,7 @@ def run(family: str, plans: range, k: int, share: float, folder: Path, overrides
         if target.is_file():
             continue
         start = time.time()
-        labels = label_plan(cfg, params, plan, k, share, int(cfg.seed) + i)
+        labels = label_plan(cfg, params, plan, k, per_plan, int(cfg.seed) + i)
         tmp = target.with_suffix(".tmp")
         torch.save(labels, tmp)
         tmp.replace(target)
@@ -137,15 +144,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--family", default="rooms")
     parser.add_argument("--plans", type=plan_range, default=range(40), help="A:B or N")
     parser.add_argument("--k", type=int, default=2, help="nearest goals tried at a decision")
-    parser.add_argument("--share", type=float, default=0.25, help="share of decisions labelled")
+    parser.add_argument("--per-plan", type=int, default=30, help="decisions labelled a plan")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--resume", action="store_true", help="keep the plans labelled")
     add_set_arg(parser)
     args = parser.parse_args(argv)
-    if args.k < 2 or not 0 < args.share <= 1:
-        parser.error("--k must be at least 2 and --share in (0, 1]")
+    if args.k < 2 or args.per_plan < 1:
+        parser.error("--k must be at least 2 and --per-plan at least 1")
     out = args.out / args.family
-    protocol = {"set": args.set, "k": args.k, "share": args.share}
+    protocol = {"set": args.set, "k": args.k, "per_plan": args.per_plan}
     held = out / "protocol.json"
     if held.is_file():
         if not args.resume:
@@ -154,7 +161,7 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"{out} was made with {held.read_text().strip()}, not {protocol}")
     out.mkdir(parents=True, exist_ok=True)
     held.write_text(json.dumps(protocol) + "\n")
-    run(args.family, args.plans, args.k, args.share, out / "labels", args.set)
+    run(args.family, args.plans, args.k, args.per_plan, out / "labels", args.set)
 
 
 if __name__ == "__main__":

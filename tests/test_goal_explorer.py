@@ -556,14 +556,14 @@ def test_rollout_labels_leave_the_nearest_route_as_it_is_and_price_the_second_go
     rl = _labels_script(monkeypatch)
     rb = __import__("rollout_bound")
     cfg, params = rb.config()
-    labels = rl.label_plan(cfg, params, "gen:rooms/train/1", 2, 0.3, 0)
+    labels = rl.label_plan(cfg, params, "gen:rooms/train/1", 2, 20, 0)
     env, explorer, steps = rb.make(cfg, params, "gen:rooms/train/1")
     with torch.no_grad():
         explorer.reset()
         success, path = rb.drive(env, explorer, env.reset(), steps)
     n = len(labels["obs"])
     assert success and labels["episode_success"] and labels["episode_path_m"] == path
-    assert 0 < n < labels["decisions"] and labels["path_m"].shape == (n, 2)
+    assert 10 < n <= 20 < labels["decisions"] and labels["path_m"].shape == (n, 2)
     assert (labels["path_m"][:, 0] == path).all() and labels["success"].all()
     assert labels["mask"][:, :2].all() and labels["obs"].shape == (n, 16 * len(CANDIDATE_FEATURES))
     assert (labels["path_m"][:, 1] != path).any()  # some second goal changes the route
