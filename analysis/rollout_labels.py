@@ -42,8 +42,10 @@ class Labeller:
     """Labels the decisions of ``explorer`` numbered in ``chosen`` (module docstring); the
     explorer itself always takes the nearest goal."""
 
-    def __init__(self, explorer: Scripted, k: int, chosen: set[int], steps: int) -> None:
+    def __init__(self, explorer: Scripted, k: int, chosen: set[int], steps: int,
+                 draws: int = 0, seed: int = 0) -> None:  # fmt: skip
         self.explorer, self.k, self.chosen, self.steps = explorer, int(k), chosen, int(steps)
+        self.draws, self.seed = int(draws), int(seed)
         self.labels: list[dict] = []
         explorer.hook, explorer.before = self.choose, self.before
 
@@ -53,28 +55,65 @@ class Labeller:
         self.env, self.td, self.made, self.snap = env, td, [], None
         self.explorer_blob = dump_snapshot(self.explorer)
 
-    def choose(self, cands) -> int:
+    def price(self, j: int, noise: int | None = None) -> tuple[bool, float]:
+        """Goal ``j``'s success and path to C in a copy, its noise drawn anew from
+        ``noise`` when given."""
         from mapexplore.run.training import dump_snapshot, load_snapshot
 
+        if self.snap is None:
+            self.snap = dump_snapshot((self.env, self.td))
+        env, td = load_snapshot(self.snap)
+        if noise is not None:
+            reseed(env, [self.seed, self.explorer.decisions, noise])
+        copy = load_snapshot(self.explorer_blob)
+        copy.script = [*self.made, j]
+        return drive(env, copy, td, self.steps)
+
+    def choose(self, cands) -> int:
         n = min(self.k, len(cands.goals))
         if n > 1 and self.explorer.decisions in self.chosen:
             x = self.explorer
             obs, mask = candidate_features(x, cands, *x._seen, x.k, x.sensor_range)
             paths, success = [float("nan")] * self.k, [False] * self.k
             for j in range(1, n):
-                if self.snap is None:
-                    self.snap = dump_snapshot((self.env, self.td))
-                env, td = load_snapshot(self.snap)
-                copy = load_snapshot(self.explorer_blob)
-                copy.script = [*self.made, j]
-                success[j], paths[j] = drive(env, copy, td, self.steps)
+                success[j], paths[j] = self.price(j)
+            draws = [[(False, float("nan"))] * self.k for _ in range(self.draws)]
+            for r, row in enumerate(draws):
+                row[:n] = [self.price(j, r) for j in range(n)]
             self.labels.append({"obs": obs, "mask": mask, "paths": paths, "success": success,
-                                "decision": x.decisions})  # fmt: skip
+                                "draws": draws, "decision": x.decisions})  # fmt: skip
         self.made.append(0)
         return 0
 
 
-def label_plan(cfg, params, plan: str, k: int, per_plan: int, seed: int) -> dict:
+def reseed(env, entropy) -> int:
+    """Give every numpy generator held by ``env`` and what it holds a new stream from
+    ``entropy``: the noise from here on is drawn anew (the plan and the past stay)."""
+    import numpy as np
+
+    streams = np.random.SeedSequence(entropy)
+    stack, seen, count = [env], set(), 0
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen or isinstance(obj, (torch.Tensor, np.ndarray, str, bytes, type)):
+            continue
+        seen.add(id(obj))
+        items = obj if isinstance(obj, dict) else getattr(obj, "__dict__", None)
+        if isinstance(obj, (list, tuple)):
+            stack.extend(obj)
+            continue
+        if items is None:
+            continue
+        for key, value in items.items():
+            if isinstance(value, np.random.Generator):
+                items[key] = np.random.default_rng(streams.spawn(1)[0])
+                count += 1
+            else:
+                stack.append(value)
+    return count
+
+
+def label_plan(cfg, params, plan: str, k: int, per_plan: int, seed: int, draws: int = 0) -> dict:
     """One episode of the nearest goal on ``plan`` with labels at ``per_plan`` of its
     decisions drawn with ``seed``, as tensors: ``obs``
     ``(n, K * F)``, ``mask`` ``(n, K)``, ``path_m`` and ``success`` ``(n, k)``, ``decision``
@@ -88,13 +127,15 @@ def label_plan(cfg, params, plan: str, k: int, per_plan: int, seed: int) -> dict
         count = explorer.decisions
         chosen = set(random.Random(seed).sample(range(1, count + 1), min(per_plan, count)))
         env, explorer, steps = make(cfg, params, plan)
-        labeller = Labeller(explorer, k, chosen, steps)
+        labeller = Labeller(explorer, k, chosen, steps, draws, seed)
         explorer.reset()
         success, path = drive(env, explorer, env.reset(), steps)
     rows = labeller.labels
     paths = torch.tensor([r["paths"] for r in rows], dtype=torch.float64).reshape(-1, k)
     ok = torch.tensor([r["success"] for r in rows], dtype=torch.bool).reshape(-1, k)
     paths[:, 0], ok[:, 0] = path, success  # goal 0: the episode's own route
+    drawn = [[[p for _, p in row] for row in r["draws"]] for r in rows]
+    drawn_ok = [[[s for s, _ in row] for row in r["draws"]] for r in rows]
     slots = params.max_candidates
     empty = torch.zeros(0, slots * len(CANDIDATE_FEATURES)), torch.zeros(0, slots, dtype=bool)
     return {
@@ -102,6 +143,8 @@ def label_plan(cfg, params, plan: str, k: int, per_plan: int, seed: int) -> dict
         "mask": torch.stack([r["mask"] for r in rows]) if rows else empty[1],
         "path_m": paths,
         "success": ok,
+        "draw_path_m": torch.tensor(drawn, dtype=torch.float64).reshape(-1, draws, k),
+        "draw_success": torch.tensor(drawn_ok, dtype=torch.bool).reshape(-1, draws, k),
         "decision": torch.tensor([r["decision"] for r in rows], dtype=torch.int64),
         "episode_path_m": float(path),
         "episode_success": bool(success),
@@ -114,7 +157,8 @@ def plan_file(folder: Path, plan: str) -> Path:
     return folder / (plan.replace("gen:", "").replace("/", "-") + ".pt")
 
 
-def run(family: str, plans: range, k: int, per_plan: int, folder: Path, overrides=()) -> None:
+def run(family: str, plans: range, k: int, per_plan: int, folder: Path, overrides=(),
+        draws: int = 0) -> None:  # fmt: skip
     """Label each plan of ``plans`` not yet in ``folder``."""
     torch.set_num_threads(1)
     cfg, params = config(overrides)
@@ -125,7 +169,7 @@ def run(family: str, plans: range, k: int, per_plan: int, folder: Path, override
         if target.is_file():
             continue
         start = time.time()
-        labels = label_plan(cfg, params, plan, k, per_plan, int(cfg.seed) + i)
+        labels = label_plan(cfg, params, plan, k, per_plan, int(cfg.seed) + i, draws)
         tmp = target.with_suffix(".tmp")
         torch.save(labels, tmp)
         tmp.replace(target)
@@ -146,6 +190,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--k", type=int, default=2, help="nearest goals tried at a decision")
     parser.add_argument("--per-plan", type=int, default=30, help="decisions labelled a plan")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument(
+        "--draws",
+        type=int,
+        default=0,
+        help="also price every tried goal under this many fresh noise draws",
+    )
     parser.add_argument("--resume", action="store_true", help="keep the plans labelled")
     add_set_arg(parser)
     args = parser.parse_args(argv)
@@ -153,6 +203,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--k must be at least 2 and --per-plan at least 1")
     out = args.out / args.family
     protocol = {"set": args.set, "k": args.k, "per_plan": args.per_plan}
+    if args.draws:
+        protocol["draws"] = args.draws
     held = out / "protocol.json"
     if held.is_file():
         if not args.resume:
@@ -161,7 +213,7 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"{out} was made with {held.read_text().strip()}, not {protocol}")
     out.mkdir(parents=True, exist_ok=True)
     held.write_text(json.dumps(protocol) + "\n")
-    run(args.family, args.plans, args.k, args.per_plan, out / "labels", args.set)
+    run(args.family, args.plans, args.k, args.per_plan, out / "labels", args.set, args.draws)
 
 
 if __name__ == "__main__":
