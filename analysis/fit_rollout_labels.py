@@ -47,7 +47,10 @@ def load(folder: Path) -> dict:
     if not files:
         raise FileNotFoundError(f"no labels in {folder / 'labels'}")
     parts = [torch.load(f) for f in files]
-    out = {key: torch.cat([p[key] for p in parts]) for key in ("obs", "mask", "path_m", "success")}
+    keys = ["obs", "mask", "path_m", "success"]
+    if all("draw_path_m" in p and p["draw_path_m"].shape[1] > 0 for p in parts):
+        keys += ["draw_path_m", "draw_success"]
+    out = {key: torch.cat([p[key] for p in parts]) for key in keys}
     out["plan"] = torch.cat([torch.full((len(p["obs"]),), i) for i, p in enumerate(parts)])
     out["plans"] = len(parts)
     return out
@@ -94,6 +97,30 @@ def metrics(scorer, data: dict, rows: torch.Tensor, margin: float = 0.0) -> dict
         "agree": float((pick[clear] == shorter[clear]).float().mean()) if clear.any() else 0.0,
         "picks_other": float((pick != 0).float().mean()),
         "margin": float(margin),
+    }
+
+
+def noise(data: dict) -> dict | None:
+    """How much of the labels' differences the noise makes, from labels priced again under
+    fresh noise draws (``rollout_labels.py --draws``); ``None`` without them. Over the labels
+    where every copy reached C: ``best_m`` is what the rollout's pick saves a decision over
+    the nearest goal's, when it picks and is judged in the same noise; ``fair_m``, when it
+    picks by the first fresh draw and is judged in the labels' own noise; ``agree``, the
+    share of clear labels (goals 5 cm apart or more) whose shorter goal the first draw
+    names; ``spread_m``, the mean gap between a goal's path in two draws."""
+    if "draw_path_m" not in data:
+        return None
+    ok = data["success"].all(1) & data["draw_success"].flatten(1).all(1)
+    path, drawn = data["path_m"][ok], data["draw_path_m"][ok]
+    pick = drawn[:, 0].argmin(1)
+    clear = path.max(1).values - path.min(1).values > 0.05
+    spread = (drawn[:, 0] - drawn[:, 1]).abs().mean() if drawn.shape[1] > 1 else float("nan")
+    return {
+        "labels": int(ok.sum()),
+        "best_m": float((path[:, 0] - path.min(1).values).mean()),
+        "fair_m": float((path[:, 0] - path.gather(1, pick[:, None]).squeeze(1)).mean()),
+        "agree": float((pick[clear] == path[clear].argmin(1)).float().mean()),
+        "spread_m": float(spread),
     }
 
 
@@ -189,6 +216,22 @@ def page(fits: pd.DataFrame, episodes: pd.DataFrame, protocol: dict, family: str
     return "\n".join(lines) + "\n"
 
 
+def noise_page(m: dict, protocol: dict, family: str, plans: int) -> str:
+    return "\n".join([
+        f"# Rollout labels under fresh noise, `{family}` train plans",
+        "",
+        "Made by `analysis/fit_rollout_labels.py --noise-only` (see its `noise`); "
+        f"{m['labels']} labels from {plans} plans, k = {protocol['k']}, "
+        f"{protocol['per_plan']} a plan, {protocol['draws']} fresh draws; changes to the "
+        f"benchmark: `{' '.join(protocol['set']) or 'none'}`.",
+        "",
+        "| saved / decision, picked and judged in one noise (m) | picked in a fresh draw (m) "
+        "| fresh draw names the shorter goal | gap between two draws (m) |",
+        "| --- | --- | --- | --- |",
+        f"| {m['best_m']:.4f} | {m['fair_m']:.4f} | {m['agree']:.3f} | {m['spread_m']:.4f} |",
+    ]) + "\n"  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> None:
     from rollout_bound import config
 
@@ -199,6 +242,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--count", type=int, default=20, help="val plans tested")
     parser.add_argument("--epochs", type=int, default=400)
     parser.add_argument("--scorer", default="deepsets", help="deepsets or attention")
+    parser.add_argument("--noise-only", action="store_true",
+                        help="only the labels' noise (labels made with --draws)")  # fmt: skip
     args = parser.parse_args(argv)
     if not (args.labels / "protocol.json").is_file():
         parser.error(f"{args.labels} holds no protocol.json: not a rollout_labels folder")
@@ -211,6 +256,13 @@ def main(argv: list[str] | None = None) -> None:
     except (FileNotFoundError, ValueError) as e:
         parser.error(str(e))
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.noise_only:
+        m = noise(data)
+        if m is None:
+            parser.error(f"the labels of {args.labels} hold no fresh draws (--draws)")
+        (args.out / "noise.json").write_text(json.dumps(m, indent=1) + "\n")
+        (args.out / "README.md").write_text(noise_page(m, protocol, family, data["plans"]))
+        return
     fits, policies = [], {"nearest": HandScore("nearest", 0.0, params.max_candidates)}
     for seed in [int(s) for s in args.seeds.split(",")]:
         scorer, m = fit(data, params, seed, args.epochs)

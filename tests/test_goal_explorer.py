@@ -592,3 +592,35 @@ def test_a_fit_to_rollout_labels_learns_which_goal_the_rollout_takes(monkeypatch
     assert m["agree"] > 0.9 and m["saved_m"] > 0.8 * m["best_m"] > 0
     q = fr.FirstSlots(scorer, 2)(data["obs"][:5])
     assert (q[:, 2:] == -1e9).all() and q.shape == (5, k)
+    assert fr.noise(data) is None
+    # a draw that repeats the labels' own noise picks as they do; one reversed, never
+    drawn = data["path_m"][:, None].repeat(1, 2, 1)
+    same = fr.noise({**data, "draw_path_m": drawn, "draw_success": torch.ones(n, 2, 2) > 0})
+    assert same["fair_m"] == same["best_m"] > 0 and same["agree"] == 1 and same["spread_m"] == 0
+    flipped = fr.noise({**data, "draw_path_m": drawn.flip(-1),
+                        "draw_success": torch.ones(n, 2, 2) > 0})  # fmt: skip
+    assert flipped["agree"] == 0 and flipped["fair_m"] < 0
+
+
+def test_rollout_labels_draw_the_noise_anew_and_repeat_a_draw(monkeypatch):
+    """``rollout_labels.reseed`` gives a copy's noise generators (sensor and SLAM) a new
+    stream: two copies with one entropy drive one route, another entropy another; labels
+    made with ``draws`` price both goals in each draw."""
+    from mapexplore.run.training import dump_snapshot, load_snapshot
+
+    rl = _labels_script(monkeypatch)
+    rb = __import__("rollout_bound")
+    cfg, params = rb.config()
+    env, explorer, steps = rb.make(cfg, params, "gen:rooms/train/1")
+    with torch.no_grad():
+        explorer.reset()
+        snap, blob = dump_snapshot((env, env.reset())), dump_snapshot(explorer)
+        routes = []
+        for entropy in ([1], [1], [2]):
+            copy_env, td = load_snapshot(snap)
+            assert rl.reseed(copy_env, entropy) == 2
+            routes.append(rb.drive(copy_env, load_snapshot(blob), td, steps))
+    assert routes[0] == routes[1] != routes[2] and all(ok for ok, _ in routes)
+    labels = rl.label_plan(cfg, params, "gen:rooms/train/1", 2, 3, 0, draws=2)
+    n = len(labels["obs"])
+    assert n > 0 and labels["draw_path_m"].shape == (n, 2, 2) and labels["draw_success"].all()
