@@ -12,6 +12,11 @@ policy). It sees the unseen part of the plan through the copies, which no explor
 path over nearest frontier's shows how much route one better choice at each decision holds,
 given perfect foresight. With ``k = 1`` it is nearest frontier, step for step.
 
+The copies share the episode's noise (sensor, odometry, SLAM), so they foresee that too.
+With ``--fresh-noise`` each choice's copies draw their noise anew (one draw for all the
+goals of a choice, :func:`reseed`) while the episode keeps its own: the choice then
+foresees the plan, not the noise. Rows say which (``noise``: ``shared`` or ``fresh``).
+
 The protocol is the hand scores' (``analysis/hand_scores.py``): the unseen-plans benchmark's
 sensor and T, the first start, one episode, on the first ``count`` plans of the family's
 ``val`` split. Writes ``episodes.csv`` (one row per ``k`` and plan: success, path, decisions,
@@ -79,11 +84,40 @@ def drive(env, explorer: Scripted, td, steps: int):
     return bool(totals["success"]), float(totals["trajectory_length_m"])
 
 
-class Rollout:
-    """The rollout choice over the ``k`` nearest goals of ``explorer`` (module docstring)."""
+def reseed(env, entropy) -> int:
+    """Give every numpy generator held by ``env`` and what it holds a new stream from
+    ``entropy``: the noise from here on is drawn anew (the plan and the past stay). Returns
+    how many generators it replaced."""
+    import numpy as np
 
-    def __init__(self, explorer: Scripted, k: int, steps: int) -> None:
+    streams = np.random.SeedSequence(entropy)
+    stack, seen, count = [env], set(), 0
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen or isinstance(obj, (torch.Tensor, np.ndarray, str, bytes, type)):
+            continue
+        seen.add(id(obj))
+        if isinstance(obj, (list, tuple)):
+            stack.extend(obj)
+            continue
+        items = obj if isinstance(obj, dict) else getattr(obj, "__dict__", None)
+        for key, value in (items or {}).items():
+            if isinstance(value, np.random.Generator):
+                items[key] = np.random.default_rng(streams.spawn(1)[0])
+                count += 1
+            else:
+                stack.append(value)
+    return count
+
+
+class Rollout:
+    """The rollout choice over the ``k`` nearest goals of ``explorer`` (module docstring);
+    with ``fresh`` set, each choice's copies draw their noise anew from ``seed``."""
+
+    def __init__(self, explorer: Scripted, k: int, steps: int, fresh: bool = False,
+                 seed: int = 0) -> None:  # fmt: skip
         self.explorer, self.k, self.steps, self.rollouts = explorer, int(k), int(steps), 0
+        self.fresh, self.seed = bool(fresh), int(seed)
         explorer.hook, explorer.before = self.choose, self.before
 
     def before(self, env, td) -> None:
@@ -102,6 +136,8 @@ class Rollout:
             if self.snap is None:
                 self.snap = dump_snapshot((self.env, self.td))
             env, td = load_snapshot(self.snap)
+            if self.fresh:  # one draw for every goal of this choice
+                reseed(env, [self.seed, self.explorer.decisions, len(self.made)])
             explorer = load_snapshot(self.explorer_blob)
             explorer.script = [*self.made, j]  # this step's earlier choices, then j
             success, path = drive(env, explorer, td, self.steps)
@@ -150,36 +186,46 @@ def config(overrides: list[str] | tuple[str, ...] = ()):
 
 
 def run(family: str, count: int, ks, out: Path | None = None, done=None,
-        overrides=()) -> pd.DataFrame:  # fmt: skip
-    """The episodes, with the benchmark's config changed by ``overrides``; each row is
-    written to ``out`` (a CSV) as soon as it is made. The rows of ``done`` (a frame of
-    earlier rows) are kept, and their ``(k, plan)`` not run again."""
+        overrides=(), fresh: bool = False) -> pd.DataFrame:  # fmt: skip
+    """The episodes, with the benchmark's config changed by ``overrides`` (and the copies'
+    noise drawn anew with ``fresh``); each row is written to ``out`` (a CSV) as soon as it is
+    made. The rows of ``done`` (a frame of earlier rows) are kept, and their
+    ``(k, plan, noise)`` not run again."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     torch.set_num_threads(1)
     cfg, params = config(overrides)
-    rows = [] if done is None else done.to_dict("records")
-    have = {(r["k"], r["floorplan"]) for r in rows}
+    rows = [] if done is None else with_noise(done).to_dict("records")
+    have = {(r["k"], r["floorplan"], r["noise"]) for r in rows}
     for i in range(count):
         plan = f"gen:{family}/val/{i}"
         for k in ks:
-            if (k, plan) in have:
+            noise = "fresh" if fresh and k > 1 else "shared"
+            if (k, plan, noise) in have:
                 continue
             env, explorer, steps = make(cfg, params, plan)
-            chooser = Rollout(explorer, k, steps)
+            chooser = Rollout(explorer, k, steps, noise == "fresh", int(cfg.seed) + i)
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
                 explorer.reset()
                 success, path = drive(env, explorer, env.reset(), steps)
             rows.append({"k": k, "floorplan": plan, "success": int(success),
                          "path_m": round(path, 4), "decisions": explorer.decisions,
-                         "rollouts": chooser.rollouts})  # fmt: skip
+                         "rollouts": chooser.rollouts, "noise": noise})  # fmt: skip
             print(rows[-1], flush=True)
             if out is not None:
                 pd.DataFrame(rows).to_csv(out, index=False)
     return pd.DataFrame(rows)
 
 
+def with_noise(episodes: pd.DataFrame) -> pd.DataFrame:
+    """``episodes`` with their ``noise`` column (rows made before it: ``shared``)."""
+    if "noise" not in episodes:
+        episodes = episodes.assign(noise="shared")
+    return episodes.fillna({"noise": "shared"})
+
+
 def page(episodes: pd.DataFrame, family: str, overrides=()) -> str:
+    episodes = with_noise(episodes)
     ref = episodes[episodes["k"] == 1].set_index("floorplan")
     changed = [f"The benchmark's config changed by `{' '.join(overrides)}`."] if overrides else []
     lines = [
@@ -187,19 +233,22 @@ def page(episodes: pd.DataFrame, family: str, overrides=()) -> str:
         "",
         "Made by `analysis/rollout_bound.py` (see its docstring for the protocol); one episode",
         "per plan, the first plans of the split in order, so each interval is over plans.",
-        "`k = 1` is nearest frontier; rollouts: the mean number of copies driven a plan.",
+        "`k = 1` is nearest frontier; rollouts: the mean number of copies driven a plan;",
+        "noise: whether the copies share the episode's noise or draw their own.",
         *changed,
         "",
-        "| k (goals tried) | plans | at C | path / nearest frontier's (95 % CI) | rollouts |",
-        "| --- | --- | --- | --- | --- |",
+        "| k (goals tried) | noise | plans | at C | path / nearest frontier's (95 % CI) "
+        "| rollouts |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
-    for k, t in episodes.groupby("k"):
+    for (k, noise), t in episodes.groupby(["k", "noise"]):
         if k == 1:
             continue
         t = t.set_index("floorplan")
         r, lo, hi = paired_ratio(t, ref)
         lines.append(
-            f"| {k} | {len(t)} | {int(t['success'].sum())}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f})"
+            f"| {k} | {noise} | {len(t)} | {int(t['success'].sum())}/{len(t)} | "
+            f"{r:.3f} ({lo:.3f}–{hi:.3f})"
             f" | {t['rollouts'].mean():.0f} |"
         )
     return "\n".join(lines) + "\n"
@@ -257,6 +306,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--family", default="rooms")
     parser.add_argument("--count", type=int, default=10)
     parser.add_argument("--k", default="1,3", help="goals tried at a decision (comma-separated)")
+    parser.add_argument(
+        "--fresh-noise", action="store_true", help="the copies draw their noise anew"
+    )
     add_output_args(parser)
     add_set_arg(parser)
     args = parser.parse_args(argv)
@@ -264,7 +316,7 @@ def main(argv: list[str] | None = None) -> None:
     out, done = output(parser, args)
     hold_protocol(parser, out, args.set, done is not None or args.page_only, not args.page_only)
     if not args.page_only:
-        run(args.family, args.count, ks, out / "episodes.csv", done, args.set)
+        run(args.family, args.count, ks, out / "episodes.csv", done, args.set, args.fresh_noise)
     episodes = pd.read_csv(out / "episodes.csv")
     (out / "README.md").write_text(page(episodes, args.family, args.set))
 

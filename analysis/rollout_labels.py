@@ -33,7 +33,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rollout_bound import Scripted, add_set_arg, config, drive, make
+from rollout_bound import Scripted, add_set_arg, config, drive, make, reseed
 
 from mapexplore.envs.decision import CANDIDATE_FEATURES, candidate_features
 
@@ -84,33 +84,6 @@ class Labeller:
                                 "draws": draws, "decision": x.decisions})  # fmt: skip
         self.made.append(0)
         return 0
-
-
-def reseed(env, entropy) -> int:
-    """Give every numpy generator held by ``env`` and what it holds a new stream from
-    ``entropy``: the noise from here on is drawn anew (the plan and the past stay)."""
-    import numpy as np
-
-    streams = np.random.SeedSequence(entropy)
-    stack, seen, count = [env], set(), 0
-    while stack:
-        obj = stack.pop()
-        if id(obj) in seen or isinstance(obj, (torch.Tensor, np.ndarray, str, bytes, type)):
-            continue
-        seen.add(id(obj))
-        items = obj if isinstance(obj, dict) else getattr(obj, "__dict__", None)
-        if isinstance(obj, (list, tuple)):
-            stack.extend(obj)
-            continue
-        if items is None:
-            continue
-        for key, value in items.items():
-            if isinstance(value, np.random.Generator):
-                items[key] = np.random.default_rng(streams.spawn(1)[0])
-                count += 1
-            else:
-                stack.append(value)
-    return count
 
 
 def label_plan(cfg, params, plan: str, k: int, per_plan: int, seed: int, draws: int = 0) -> dict:

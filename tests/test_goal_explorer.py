@@ -398,7 +398,11 @@ def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the
     assert chooser.rollouts == 0 and again == (success, path)
     rows = [(1, "a", 1, 10.0, 0), (1, "b", 1, 20.0, 0), (3, "a", 1, 9.0, 30), (3, "b", 0, 25.0, 50)]
     episodes = pd.DataFrame(rows, columns=["k", "floorplan", "success", "path_m", "rollouts"])
-    assert "| 3 | 2 | 1/2 | 0.900 (0.900–0.900) | 40 |" in rb.page(episodes, "rooms")
+    assert "| 3 | shared | 2 | 1/2 | 0.900 (0.900–0.900) | 40 |" in rb.page(episodes, "rooms")
+    fresh = pd.DataFrame([(3, "a", 1, 11.0, 30, "fresh")], columns=[*episodes.columns, "noise"])
+    both = rb.page(pd.concat([episodes, fresh]), "rooms")  # rows without noise: shared
+    assert "| 3 | shared | 2 |" in both
+    assert "| 3 | fresh | 1 | 1/1 | 1.100 (1.100–1.100) | 30 |" in both
 
 
 def test_the_scripts_config_changes_reach_the_explorers_params():
@@ -442,7 +446,7 @@ def test_rollout_bound_resume_keeps_its_rows_and_needs_an_episodes_file(tmp_path
                           "decisions": 3, "rollouts": 0}])  # fmt: skip
     out = tmp_path / "episodes.csv"
     rows = rb.run("rooms", 1, [1], out, done)  # nothing left to run: no episode is driven
-    assert rows.to_dict("records") == done.to_dict("records")
+    assert rows.to_dict("records") == done.assign(noise="shared").to_dict("records")
     assert not out.exists()
     _refuses_other_changes(rb.main, tmp_path, done, capsys)
     rb.main(["--page-only", "--set", "env.lidar.max_range=2", "--out", str(tmp_path)])
@@ -603,7 +607,7 @@ def test_a_fit_to_rollout_labels_learns_which_goal_the_rollout_takes(monkeypatch
 
 
 def test_rollout_labels_draw_the_noise_anew_and_repeat_a_draw(monkeypatch):
-    """``rollout_labels.reseed`` gives a copy's noise generators (sensor and SLAM) a new
+    """``rollout_bound.reseed`` gives a copy's noise generators (sensor and SLAM) a new
     stream: two copies with one entropy drive one route, another entropy another; labels
     made with ``draws`` price both goals in each draw."""
     from mapexplore.run.training import dump_snapshot, load_snapshot
@@ -618,7 +622,7 @@ def test_rollout_labels_draw_the_noise_anew_and_repeat_a_draw(monkeypatch):
         routes = []
         for entropy in ([1], [1], [2]):
             copy_env, td = load_snapshot(snap)
-            assert rl.reseed(copy_env, entropy) == 2
+            assert rb.reseed(copy_env, entropy) == 2
             routes.append(rb.drive(copy_env, load_snapshot(blob), td, steps))
     assert routes[0] == routes[1] != routes[2] and all(ok for ok, _ in routes)
     labels = rl.label_plan(cfg, params, "gen:rooms/train/1", 2, 3, 0, draws=2)
