@@ -14,7 +14,8 @@ fifth labelled plan is held out (``check``); the fit keeps the epoch whose choic
 most path on them, and the margin of :data:`MARGINS` by which another goal must beat the
 nearest one to be chosen. On ``check``, ``saved_m`` is the mean path (m) a decision's choice saves
 over the nearest goal's, where the rollout's own choice saves ``best_m``; ``agree`` is the
-share of decisions whose goals differ by more than 5 cm on which it picks the shorter.
+share of decisions whose goals differ by more than 5 cm on which it picks the shorter
+(``nearest_agrees``: the share the nearest goal would pick).
 
 Each fitted scorer then chooses among the ``k`` nearest goals as
 :class:`~mapexplore.envs.decision.GoalExplorer` in the hand scores' protocol
@@ -95,6 +96,7 @@ def metrics(scorer, data: dict, rows: torch.Tensor, margin: float = 0.0) -> dict
         "saved_m": float((path[:, 0] - chosen).mean()),
         "best_m": float((path[:, 0] - path.min(1).values).mean()),
         "agree": float((pick[clear] == shorter[clear]).float().mean()) if clear.any() else 0.0,
+        "nearest_agrees": float((shorter[clear] == 0).float().mean()) if clear.any() else 0.0,
         "picks_other": float((pick != 0).float().mean()),
         "margin": float(margin),
     }
@@ -199,8 +201,9 @@ def page(fits: pd.DataFrame, episodes: pd.DataFrame, protocol: dict, family: str
         f"changes to the benchmark: `{changed}`. One episode a plan, so intervals are over "
         "plans; one fit a seed.",
         "",
-        "| fit seed | train labels | check labels | margin (m) | agree | other goal taken | "
-        "saved / decision (m) | rollout's (m) | path / nearest goal's (95 % CI) | at C |",
+        "| fit seed | train labels | check labels | margin (m) | agree (nearest's) | "
+        "other goal taken | saved / decision (m) | rollout's (m) | "
+        "path / nearest goal's (95 % CI) | at C |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for _, f in fits.iterrows():
@@ -208,7 +211,8 @@ def page(fits: pd.DataFrame, episodes: pd.DataFrame, protocol: dict, family: str
         r, lo, hi = paired_ratio(t, ref)
         lines.append(
             f"| {int(f['seed'])} | {int(f['train_labels'])} | {int(f['labels'])} | "
-            f"{f['margin']:g} | {f['agree']:.3f} | {f['picks_other']:.3f} | "
+            f"{f['margin']:g} | {f['agree']:.3f} ({f['nearest_agrees']:.3f}) | "
+            f"{f['picks_other']:.3f} | "
             f"{f['saved_m']:.4f} | {f['best_m']:.4f} | "
             f"{r:.3f} ({lo:.3f}–{hi:.3f}) | {int(t['success'].sum())}/{len(t)} |"
         )
