@@ -109,7 +109,8 @@ def noise(data: dict) -> dict | None:
     the nearest goal's, when it picks and is judged in the same noise; ``fair_m``, when it
     picks by the first fresh draw and is judged in the labels' own noise; ``agree``, the
     share of clear labels (goals 5 cm apart or more) whose shorter goal the first draw
-    names; ``spread_m``, the mean gap between a goal's path in two draws."""
+    names (``nearest_agrees``: the share whose shorter goal is the nearest); ``spread_m``,
+    the mean gap between a goal's path in two draws."""
     if "draw_path_m" not in data:
         return None
     ok = data["success"].all(1) & data["draw_success"].flatten(1).all(1)
@@ -122,6 +123,7 @@ def noise(data: dict) -> dict | None:
         "best_m": float((path[:, 0] - path.min(1).values).mean()),
         "fair_m": float((path[:, 0] - path.gather(1, pick[:, None]).squeeze(1)).mean()),
         "agree": float((pick[clear] == path[clear].argmin(1)).float().mean()),
+        "nearest_agrees": float((path[clear].argmin(1) == 0).float().mean()),
         "spread_m": float(spread),
     }
 
@@ -230,9 +232,10 @@ def noise_page(m: dict, protocol: dict, family: str, plans: int) -> str:
         f"benchmark: `{' '.join(protocol['set']) or 'none'}`.",
         "",
         "| saved / decision, picked and judged in one noise (m) | picked in a fresh draw (m) "
-        "| fresh draw names the shorter goal | gap between two draws (m) |",
+        "| fresh draw names the shorter goal (the nearest is) | gap between two draws (m) |",
         "| --- | --- | --- | --- |",
-        f"| {m['best_m']:.4f} | {m['fair_m']:.4f} | {m['agree']:.3f} | {m['spread_m']:.4f} |",
+        f"| {m['best_m']:.4f} | {m['fair_m']:.4f} | {m['agree']:.3f} "
+        f"({m['nearest_agrees']:.3f}) | {m['spread_m']:.4f} |",
     ]) + "\n"  # fmt: skip
 
 

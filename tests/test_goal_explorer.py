@@ -604,6 +604,7 @@ def test_a_fit_to_rollout_labels_learns_which_goal_the_rollout_takes(monkeypatch
     flipped = fr.noise({**data, "draw_path_m": drawn.flip(-1),
                         "draw_success": torch.ones(n, 2, 2) > 0})  # fmt: skip
     assert flipped["agree"] == 0 and flipped["fair_m"] < 0
+    assert 0 < same["nearest_agrees"] < 1
 
 
 def test_rollout_labels_draw_the_noise_anew_and_repeat_a_draw(monkeypatch):
