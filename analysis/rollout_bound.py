@@ -251,7 +251,27 @@ def page(episodes: pd.DataFrame, family: str, overrides=()) -> str:
             f"{r:.3f} ({lo:.3f}–{hi:.3f})"
             f" | {t['rollouts'].mean():.0f} |"
         )
+    lines += per_plan(episodes, ref)
     return "\n".join(lines) + "\n"
+
+
+def per_plan(episodes: pd.DataFrame, ref: pd.DataFrame) -> list[str]:
+    """Where a ``k`` ran with both noises: each plan's path over nearest frontier's with
+    each, side by side (page lines; none otherwise)."""
+    lines = []
+    for k, t in episodes[episodes["k"] > 1].groupby("k"):
+        wide = t.pivot(index="floorplan", columns="noise", values="path_m")
+        if not {"shared", "fresh"} <= set(wide.columns):
+            continue
+        wide = wide.dropna()
+        base = ref.loc[wide.index, "path_m"]
+        lines += ["", f"k = {k}, path / nearest frontier's on the plans run with both noises:",
+                  "", "| plan | shared noise | fresh noise |", "| --- | --- | --- |"]  # fmt: skip
+        for plan, r in wide.div(base, axis=0).iterrows():
+            lines.append(f"| {plan} | {r['shared']:.3f} | {r['fresh']:.3f} |")
+        total = wide.sum() / base.sum()
+        lines.append(f"| all ({len(wide)}) | {total['shared']:.3f} | {total['fresh']:.3f} |")
+    return lines
 
 
 def add_output_args(parser: argparse.ArgumentParser) -> None:

@@ -403,6 +403,8 @@ def test_rollout_bound_at_one_goal_is_nearest_frontier_and_its_copies_repeat_the
     both = rb.page(pd.concat([episodes, fresh]), "rooms")  # rows without noise: shared
     assert "| 3 | shared | 2 |" in both
     assert "| 3 | fresh | 1 | 1/1 | 1.100 (1.100–1.100) | 30 |" in both
+    assert "| a | 0.900 | 1.100 |" in both and "| b |" not in both  # b ran with shared only
+    assert "| all (1) | 0.900 | 1.100 |" in both
 
 
 def test_the_scripts_config_changes_reach_the_explorers_params():
