@@ -90,13 +90,13 @@ def visibility(plan, spacing: float, margin: float, sensor_range: float, rays: i
     return views, vis
 
 
-def open_tour(dist: np.ndarray) -> list[int]:
+def open_tour(dist: np.ndarray, exact: int = 13) -> list[int]:
     """The shortest path from point 0 through every other point of the distance matrix
-    ``dist`` (Held-Karp; nearest neighbour then 2-opt beyond 13 stops), without 0."""
+    ``dist`` (Held-Karp; nearest neighbour then 2-opt beyond ``exact`` stops), without 0."""
     n = len(dist)
     if n <= 1:
         return []
-    if n <= 14:
+    if n <= exact + 1:
         best = {(1 << (j - 1), j): (dist[0, j], [j]) for j in range(1, n)}
         for _ in range(2, n):
             nxt = {}
@@ -295,16 +295,18 @@ def page(episodes: pd.DataFrame, family: str, spacing: float, min_gain: int,
     return "\n".join(lines) + "\n"
 
 
-def figure(episodes: pd.DataFrame, family: str, path: Path, overrides=()) -> None:
+def figure(episodes: pd.DataFrame, family: str, path: Path, overrides=(), groups=None,
+           title: str = "known-plan routes") -> None:  # fmt: skip
     """Each route's path over nearest frontier's, plan by plan (plans at C on both), with
-    the ratio of the sums the page gives as a bar."""
+    the ratio of the sums the page gives as a bar; ``groups`` (label, rows by plan) default
+    to :func:`routes`."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
-    groups = routes(episodes)
+    groups = routes(episodes) if groups is None else groups
     fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(groups), 3.6))
     for i, (_, t) in enumerate(groups):
         both = t.index[(t["success"] == 1) & (ref.loc[t.index, "success"] == 1)]
@@ -319,7 +321,7 @@ def figure(episodes: pd.DataFrame, family: str, path: Path, overrides=()) -> Non
     ax.set_xticks(range(len(groups)), labels, rotation=30, ha="right")
     ax.set_ylabel("path / nearest frontier's")
     changed = f"\n{' '.join(overrides)}" if overrides else ""
-    ax.set_title(f"known-plan routes on {family} val plans{changed}", fontsize=10)
+    ax.set_title(f"{title} on {family} val plans{changed}", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -1,0 +1,253 @@
+"""How far ahead a map predictor would have to see: tours planned again at every decision
+over the SLAM map and the true plan within ``horizon`` metres of what the map knows.
+
+    python analysis/predicted_plan_route.py --family rooms --count 10 \
+        --horizon 0.5,1,2,4,inf --out analysis/results/explorer/predicted_plan_route \
+        [--set env.lidar.max_range=2]
+
+A known-plan tour (``analysis/known_plan_route.py``) plans one route over the whole plan at
+the start. An explorer of the partial map can only plan over what it knows and what it
+predicts of the rest. This script stands a perfect predictor of limited reach in for a
+learned one: at each decision the predicted plan is the SLAM map's known cells and, of its
+unknown cells, those within ``horizon`` m of a known cell as the true plan has them (the
+rest stay unknown). The explorer then takes the first stop of a tour over that plan: a
+greedy set cover of viewpoints that sees a share ``--cover`` of the predicted plan's free
+cells the map does not know, in the order of the shortest open tour from the robot. Paths
+are planned on the predicted plan; a newly seen wall on the path, arrival,
+``planner_every`` steps or a goal that no longer shows ``--min-gain`` unknown cells bring
+the next decision. With nothing left to cover it takes the nearest frontier.
+
+With ``horizon = inf`` it is the known-plan tour planned again at every decision; as the
+horizon shrinks towards 0 it tends to a tour over frontiers. The horizon at which its route
+stops beating nearest frontier is about how far beyond the map a learned predictor must
+see the plan for a tour over its prediction to pay.
+
+The protocol is the known-plan routes' (the benchmark's sensor and T, the first start, one
+episode, the first ``count`` plans of the ``val`` split, nearest frontier run beside them).
+Writes ``episodes.csv`` (one row per route and plan), ``ratios.png`` and ``README.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import torch
+from scipy import ndimage
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from hand_scores import paired_ratio
+from known_plan_route import KnownPlan, figure, open_tour, visibility
+from rollout_bound import add_output_args, add_set_arg, config, drive, hold_protocol, make, output
+
+from mapexplore.agents.frontier import Candidates, FrontierExplorer, traversal_costs
+from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
+
+
+def predicted(ternary: np.ndarray, truth, horizon: float, grid):
+    """The plan an explorer would plan over: the map's known cells, and its unknown cells
+    within ``horizon`` m of a known one as ``truth`` (a plan in the map's frame) has them.
+    Returns a plan-like namespace (``grid``, ``free_mask``, ``wall_mask``, ``clearance``)
+    and its ternary."""
+    resolution = grid.resolution
+    known = ternary != UNKNOWN
+    if math.isinf(horizon):
+        near = ~known
+    else:
+        near = ~known & (ndimage.distance_transform_edt(~known) * resolution <= horizon)
+    free = (ternary == FREE) | (near & truth.free_mask)
+    wall = (ternary == OCCUPIED) | (near & truth.wall_mask)
+    plan = SimpleNamespace(
+        grid=grid,
+        free_mask=free,
+        wall_mask=wall,
+        clearance=ndimage.distance_transform_edt(~wall) * resolution,
+    )
+    out = np.full(ternary.shape, UNKNOWN, dtype=np.int8)
+    out[free], out[wall] = FREE, OCCUPIED
+    return plan, out
+
+
+class PredictedTour(KnownPlan):
+    """The receding tour over the predicted plan (module docstring): ``setup`` with the true
+    plan in the map's frame, the horizon (m), the cover, the viewpoint spacing (m) and
+    ``min_gain`` (cells) before the episode."""
+
+    def setup(self, plan, horizon: float, cover: float, spacing: float, min_gain: int,
+              exact: int = 9) -> None:  # fmt: skip
+        self.truth, self.horizon, self.cover = plan, float(horizon), float(cover)
+        self.spacing, self.min_gain, self.exact = float(spacing), int(min_gain), int(exact)
+        self.lam, self.tour, self.goal_view, self.plan_s = 1.0, None, None, 0.0
+        self.views = np.zeros((0, 2), dtype=int)
+
+    def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
+        from skimage.graph import MCP_Geometric
+
+        start = time.perf_counter()
+        p, res = self.params, self.grid.resolution
+        plan, pred = predicted(ternary, self.truth, self.horizon, self.grid)
+        margin = self.robot_radius + p.inflation_margin
+        self.views, self.vis = visibility(plan, self.spacing, margin + 0.02, self.sensor_range)
+        self.cost, _ = traversal_costs(pred, res, margin, p.wall_clearance, p.wall_cost)
+        r0, c0 = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
+        mcp = MCP_Geometric(self._open(r0, c0), fully_connected=True)
+        dist, _ = mcp.find_costs([(r0, c0)])
+        d = dist[self.views[:, 0], self.views[:, 1]] * res if len(self.views) else np.zeros(0)
+        target = (self.vis.sum(axis=0).A1 > 0) & (ternary.reshape(-1) == UNKNOWN)
+        worth = (self.vis @ target.astype(np.float32) >= self.min_gain) & np.isfinite(d)
+        if len(self.views):
+            worth &= ~self._blacklisted(self._xy(self.views[:, 0], self.views[:, 1]))
+        self.plan_s += time.perf_counter() - start
+        if not worth.any():  # nothing predicted is left to see: the nearest frontier
+            self.goal_view = None
+            return FrontierExplorer.candidates(self, ternary, pose)
+        k = self._first_stop(target, worth, dist, (r0, c0))
+        self.plan_s += time.perf_counter() - start
+        self.goal_view = k
+        goal = (int(self.views[k, 0]), int(self.views[k, 1]))
+        return Candidates([goal], np.array([d[k]]), np.array([d[k] / res]),
+                          np.array([0.0]), mcp)  # fmt: skip
+
+    def _first_stop(self, target, worth, dist, start) -> int:
+        """The first stop of the shortest open tour from ``start`` through a greedy set
+        cover (of ``worth`` viewpoints) of ``cover`` of the ``target`` cells."""
+        from skimage.graph import MCP_Geometric
+
+        vis = self.vis[np.flatnonzero(worth)]
+        unseen, total = target.astype(np.float32), target.sum()
+        chosen = []
+        while unseen.sum() > (1.0 - self.cover) * total:
+            gain = vis @ unseen
+            k = int(np.argmax(gain))
+            if gain[k] <= 0:  # the rest is seen from no viewpoint worth its trip
+                break
+            chosen.append(k)
+            unseen[vis[k].indices] = 0.0
+        index = np.flatnonzero(worth)[chosen]
+        points = [start] + [tuple(self.views[k]) for k in index]
+        pair = np.zeros((len(points), len(points)))
+        pair[0] = [dist[q] for q in points]
+        for i, pt in enumerate(points[1:], start=1):
+            d, _ = MCP_Geometric(self._open(*pt), fully_connected=True).find_costs([pt])
+            pair[i] = [d[q] for q in points]
+        pair = np.where(np.isfinite(pair), pair, 1e9)
+        order = open_tour(np.maximum(pair, pair.T), exact=self.exact)
+        return int(index[order[0] - 1])
+
+    def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
+        if self.goal_view is None:  # driving to a frontier
+            return FrontierExplorer.due(self, ternary, pose, seen=True)
+        return KnownPlan.due(self, ternary, pose, seen)
+
+
+def run(family: str, count: int, horizons, cover: float, spacing: float, min_gain: int,
+        out=None, done=None, overrides=()):  # fmt: skip
+    """The episodes: on each plan nearest frontier, then a receding tour per horizon; each
+    row is written to ``out`` as soon as it is made, and the ``(route, plan)`` rows of
+    ``done`` are kept, not run again."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from mapexplore.floorplan.sources import open_source
+
+    torch.set_num_threads(1)
+    cfg, params = config(overrides)
+    rows = [] if done is None else done.to_dict("records")
+    have = {(str(r["route"]), r["floorplan"]) for r in rows}
+    for i in range(count):
+        plan_name = f"gen:{family}/val/{i}"
+        for route, horizon in [("nearest", None)] + [(f"horizon={h:g}", h) for h in horizons]:
+            if (route, plan_name) in have:
+                continue
+            env, explorer, steps = make(cfg, params, plan_name)
+            if horizon is not None:
+                explorer.__class__ = PredictedTour
+                truth = open_source(plan_name).plan.in_frame(explorer.grid)
+                explorer.setup(truth, horizon, cover, spacing, min_gain)
+            td = env.reset()
+            start = time.perf_counter()
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                explorer.reset()
+                success, path = drive(env, explorer, td, steps)
+            rows.append({"route": route, "floorplan": plan_name, "success": int(success),
+                         "path_m": round(path, 4), "decisions": explorer.decisions,
+                         "wall_s": round(time.perf_counter() - start, 1)})  # fmt: skip
+            print(rows[-1], flush=True)
+            if out is not None:
+                pd.DataFrame(rows).to_csv(out, index=False)
+    return pd.DataFrame(rows)
+
+
+def horizon_of(route: str) -> float:
+    return float(route.split("=", 1)[1])
+
+
+def page(episodes: pd.DataFrame, family: str, cover: float, spacing: float, min_gain: int,
+         overrides=()) -> str:  # fmt: skip
+    ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
+    changed = f" The benchmark's config changed by `{' '.join(overrides)}`." if overrides else ""
+    lines = [
+        f"# Receding tours over a predicted `{family}` plan, by the predictor's reach",
+        "",
+        "Made by `analysis/predicted_plan_route.py` (its docstring has the protocol): one",
+        "episode per plan and route, the first plans of the val split, intervals over plans",
+        "(paired bootstrap, 95 %). The predicted plan is the SLAM map and, within `horizon` m",
+        f"of its known cells, the true plan. Tours cover {cover:g} of the predicted unknown",
+        f"free cells; viewpoints every {spacing:g} m, kept while they show {min_gain} cells.",
+        f"Nearest frontier reached C on {int(ref['success'].sum())}/{len(ref)}.{changed}",
+        "",
+        "| route | plans | at C | path / nearest frontier's (95 % CI) | decisions |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    tours = episodes[episodes["route"] != "nearest"]
+    for route in sorted(tours["route"].unique(), key=horizon_of):
+        t = tours[tours["route"] == route].set_index("floorplan")
+        r, lo, hi = paired_ratio(t, ref)
+        at_c = int(t["success"].sum())
+        lines.append(
+            f"| {route} m | {len(t)} | {at_c}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f}) "
+            f"| {t['decisions'].mean():.0f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", default="rooms")
+    parser.add_argument("--count", type=int, default=10)
+    parser.add_argument("--horizon", default="1,2,4,inf", help="reaches in m, comma-separated")
+    parser.add_argument("--cover", type=float, default=0.9)
+    parser.add_argument("--spacing", type=float, default=0.25)
+    parser.add_argument("--min-gain", type=int, default=20)
+    add_set_arg(parser)
+    add_output_args(parser)
+    args = parser.parse_args(argv)
+    try:
+        horizons = [float(v) for v in args.horizon.split(",") if v]
+    except ValueError:
+        parser.error(f"--horizon: comma-separated metres or inf, not {args.horizon!r}")
+    if any(h < 0 for h in horizons) or not 0.0 < args.cover <= 1.0:
+        parser.error("--horizon must be ≥ 0 and --cover in (0, 1]")
+    out, done = output(parser, args)
+    hold_protocol(parser, out, args.set, done is not None or args.page_only,
+                  writes=not args.page_only)  # fmt: skip
+    if not args.page_only:
+        run(args.family, args.count, horizons, args.cover, args.spacing, args.min_gain,
+            out / "episodes.csv", done, args.set)  # fmt: skip
+    episodes = pd.read_csv(out / "episodes.csv")
+    text = page(episodes, args.family, args.cover, args.spacing, args.min_gain, args.set)
+    tours = episodes[episodes["route"] != "nearest"]
+    groups = [(r, tours[tours["route"] == r].set_index("floorplan"))
+              for r in sorted(tours["route"].unique(), key=horizon_of)]  # fmt: skip
+    figure(episodes, args.family, out / "ratios.png", args.set, groups, "receding tours")
+    text += "\n![each plan's ratio, and the ratio of sums with its interval](ratios.png)\n"
+    (out / "README.md").write_text(text)
+
+
+if __name__ == "__main__":
+    main()
