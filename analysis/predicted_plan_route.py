@@ -80,35 +80,39 @@ class PredictedTour(KnownPlan):
     ``min_gain`` (cells) before the episode."""
 
     def setup(self, plan, horizon: float, cover: float, spacing: float, min_gain: int,
-              exact: int = 9) -> None:  # fmt: skip
+              exact: int = 9, completion=None) -> None:  # fmt: skip
+        """``completion`` (a :class:`~map_completion.Completion`), when given, stands in
+        for ``plan``: the unknown cells take its prediction from the map of the moment."""
         self.truth, self.horizon, self.cover = plan, float(horizon), float(cover)
+        self.completion = completion
         self.spacing, self.min_gain, self.exact = float(spacing), int(min_gain), int(exact)
-        self.lam, self.tour, self.goal_view, self.plan_s = 1.0, None, None, 0.0
+        self.lam, self.tour, self.goal_view = 1.0, None, None
         self.views = np.zeros((0, 2), dtype=int)
 
     def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
         from skimage.graph import MCP_Geometric
 
-        start = time.perf_counter()
         p, res = self.params, self.grid.resolution
-        plan, pred = predicted(ternary, self.truth, self.horizon, self.grid)
-        margin = self.robot_radius + p.inflation_margin
-        self.views, self.vis = visibility(plan, self.spacing, margin + 0.02, self.sensor_range)
-        self.cost, _ = traversal_costs(pred, res, margin, p.wall_clearance, p.wall_cost)
-        r0, c0 = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
-        mcp = MCP_Geometric(self._open(r0, c0), fully_connected=True)
-        dist, _ = mcp.find_costs([(r0, c0)])
-        d = dist[self.views[:, 0], self.views[:, 1]] * res if len(self.views) else np.zeros(0)
-        target = (self.vis.sum(axis=0).A1 > 0) & (ternary.reshape(-1) == UNKNOWN)
-        worth = (self.vis @ target.astype(np.float32) >= self.min_gain) & np.isfinite(d)
-        if len(self.views):
+        truth = self.truth if self.completion is None else self.completion(ternary)
+        plan, pred = predicted(ternary, truth, self.horizon, self.grid)
+        unknown = ternary == UNKNOWN
+        worth = None
+        if np.count_nonzero(plan.free_mask & unknown) >= self.min_gain:
+            margin = self.robot_radius + p.inflation_margin
+            self.views, self.vis = visibility(plan, self.spacing, margin + 0.02,
+                                              self.sensor_range)  # fmt: skip
+            self.cost, _ = traversal_costs(pred, res, margin, p.wall_clearance, p.wall_cost)
+            r0, c0 = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
+            mcp = MCP_Geometric(self._open(r0, c0), fully_connected=True)
+            dist, _ = mcp.find_costs([(r0, c0)])
+            d = dist[self.views[:, 0], self.views[:, 1]] * res
+            target = (self.vis.sum(axis=0).A1 > 0) & unknown.reshape(-1)
+            worth = (self.vis @ target.astype(np.float32) >= self.min_gain) & np.isfinite(d)
             worth &= ~self._blacklisted(self._xy(self.views[:, 0], self.views[:, 1]))
-        self.plan_s += time.perf_counter() - start
-        if not worth.any():  # nothing predicted is left to see: the nearest frontier
+        if worth is None or not worth.any():  # nothing predicted is left to see
             self.goal_view = None
             return FrontierExplorer.candidates(self, ternary, pose)
         k = self._first_stop(target, worth, dist, (r0, c0))
-        self.plan_s += time.perf_counter() - start
         self.goal_view = k
         goal = (int(self.views[k, 0]), int(self.views[k, 1]))
         return Candidates([goal], np.array([d[k]]), np.array([d[k] / res]),
@@ -147,10 +151,12 @@ class PredictedTour(KnownPlan):
 
 
 def run(family: str, count: int, horizons, cover: float, spacing: float, min_gain: int,
-        out=None, done=None, overrides=()):  # fmt: skip
-    """The episodes: on each plan nearest frontier, then a receding tour per horizon; each
-    row is written to ``out`` as soon as it is made, and the ``(route, plan)`` rows of
-    ``done`` are kept, not run again."""
+        out=None, done=None, overrides=(), completion=None):  # fmt: skip
+    """The episodes: on each plan nearest frontier, then a receding tour per horizon over
+    the true plan, and with ``completion`` (a file of ``map_completion.py fit``) one per
+    horizon over its prediction; each row is written to ``out`` as soon as it is made, and
+    the ``(route, plan)`` rows of ``done`` are kept, not run again."""
+    from map_completion import Completion
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from mapexplore.floorplan.sources import open_source
@@ -159,16 +165,20 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     cfg, params = config(overrides)
     rows = [] if done is None else done.to_dict("records")
     have = {(str(r["route"]), r["floorplan"]) for r in rows}
+    learned = None if completion is None else Completion(completion)
+    routes = [("nearest", None, None)] + [(f"horizon={h:g}", h, None) for h in horizons]
+    if learned is not None:
+        routes += [(f"{LEARNED}horizon={h:g}", h, learned) for h in horizons]
     for i in range(count):
         plan_name = f"gen:{family}/val/{i}"
-        for route, horizon in [("nearest", None)] + [(f"horizon={h:g}", h) for h in horizons]:
+        for route, horizon, model in routes:
             if (route, plan_name) in have:
                 continue
             env, explorer, steps = make(cfg, params, plan_name)
             if horizon is not None:
                 explorer.__class__ = PredictedTour
                 truth = open_source(plan_name).plan.in_frame(explorer.grid)
-                explorer.setup(truth, horizon, cover, spacing, min_gain)
+                explorer.setup(truth, horizon, cover, spacing, min_gain, completion=model)
             td = env.reset()
             start = time.perf_counter()
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -183,8 +193,20 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     return pd.DataFrame(rows)
 
 
-def horizon_of(route: str) -> float:
-    return float(route.split("=", 1)[1])
+#: The prefix of the routes over the learned completion's prediction.
+LEARNED = "completion, "
+
+
+def order(route: str) -> tuple[bool, float]:
+    """Routes over the true plan first, then over the completion's; by horizon."""
+    return route.startswith(LEARNED), float(route.split("=", 1)[1])
+
+
+def tour_groups(episodes: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
+    """Each tour route's rows by plan, in :func:`order`."""
+    tours = episodes[episodes["route"] != "nearest"]
+    return [(r, tours[tours["route"] == r].set_index("floorplan"))
+            for r in sorted(tours["route"].unique(), key=order)]  # fmt: skip
 
 
 def page(episodes: pd.DataFrame, family: str, cover: float, spacing: float, min_gain: int,
@@ -204,9 +226,7 @@ def page(episodes: pd.DataFrame, family: str, cover: float, spacing: float, min_
         "| route | plans | at C | path / nearest frontier's (95 % CI) | decisions |",
         "| --- | --- | --- | --- | --- |",
     ]
-    tours = episodes[episodes["route"] != "nearest"]
-    for route in sorted(tours["route"].unique(), key=horizon_of):
-        t = tours[tours["route"] == route].set_index("floorplan")
+    for route, t in tour_groups(episodes):
         r, lo, hi = paired_ratio(t, ref)
         at_c = int(t["success"].sum())
         lines.append(
@@ -224,6 +244,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cover", type=float, default=0.9)
     parser.add_argument("--spacing", type=float, default=0.25)
     parser.add_argument("--min-gain", type=int, default=20)
+    parser.add_argument(
+        "--completion",
+        type=Path,
+        default=None,
+        help="a map_completion.py fit file: tours over its prediction too",
+    )
     add_set_arg(parser)
     add_output_args(parser)
     args = parser.parse_args(argv)
@@ -238,13 +264,11 @@ def main(argv: list[str] | None = None) -> None:
                   writes=not args.page_only)  # fmt: skip
     if not args.page_only:
         run(args.family, args.count, horizons, args.cover, args.spacing, args.min_gain,
-            out / "episodes.csv", done, args.set)  # fmt: skip
+            out / "episodes.csv", done, args.set, args.completion)  # fmt: skip
     episodes = pd.read_csv(out / "episodes.csv")
     text = page(episodes, args.family, args.cover, args.spacing, args.min_gain, args.set)
-    tours = episodes[episodes["route"] != "nearest"]
-    groups = [(r, tours[tours["route"] == r].set_index("floorplan"))
-              for r in sorted(tours["route"].unique(), key=horizon_of)]  # fmt: skip
-    figure(episodes, args.family, out / "ratios.png", args.set, groups, "receding tours")
+    figure(episodes, args.family, out / "ratios.png", args.set, tour_groups(episodes),
+           "receding tours")  # fmt: skip
     text += "\n![each plan's ratio, and the ratio of sums with its interval](ratios.png)\n"
     (out / "README.md").write_text(text)
 

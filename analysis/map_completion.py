@@ -1,0 +1,317 @@
+"""A learned map completion: a small U-Net that predicts, from a SLAM map, what its unknown
+cells hold (free, wall, or outside the plan), trained on the generator's train plans.
+
+    python analysis/map_completion.py collect --family rooms --plans 0:300 \
+        --out runs/completion/rooms [--set env.lidar.max_range=2]
+    python analysis/map_completion.py fit --data runs/completion/rooms \
+        --out analysis/weights/completion_rooms.pt [--epochs 6 --seed 0]
+
+``collect`` runs nearest frontier once on each plan (the known-plan routes' protocol,
+``analysis/known_plan_route.py``) and keeps the SLAM map every ``--every`` control steps with
+the true plan in the map's frame, one ``<plan>.npz`` a plan, written when its episode ends
+(``--resume`` skips the plans already there). The maps are kept at ``--cell`` m (0.1): a
+coarse cell is a wall where any of its fine cells is, else free where any is, else unknown
+(the truth's third class, outside, where neither).
+
+``fit`` trains :class:`CompletionNet` with cross-entropy on the unknown cells within
+``--reach`` m of a known one, each map in one of its eight flips and quarter turns at random,
+on the plans of every 10th index held out as check; it prints each epoch's check loss and
+accuracy and keeps the epoch of least check loss. :class:`Completion` then fills a map for
+``analysis/predicted_plan_route.py --completion``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import torch
+from scipy import ndimage
+from torch import nn
+
+from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
+
+#: The truth's classes, and the coarse map's channels (one-hot of free, wall, unknown).
+CLASSES = ("free", "wall", "outside")
+
+
+def coarsen(ternary: np.ndarray, factor: int) -> np.ndarray:
+    """The ternary map on cells ``factor`` times as large: wall where any fine cell is a
+    wall, else free where any is free, else unknown."""
+    h, w = ternary.shape
+    hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
+    pad = np.full((hp, wp), UNKNOWN, dtype=np.int8)
+    pad[:h, :w] = ternary
+    blocks = pad.reshape(hp // factor, factor, wp // factor, factor)
+    wall = (blocks == OCCUPIED).any(axis=(1, 3))
+    free = (blocks == FREE).any(axis=(1, 3))
+    out = np.full(wall.shape, UNKNOWN, dtype=np.int8)
+    out[free] = FREE
+    out[wall] = OCCUPIED
+    return out
+
+
+def truth_classes(plan, factor: int) -> np.ndarray:
+    """The true plan's class index a coarse cell (:data:`CLASSES`)."""
+    ternary = np.full(plan.free_mask.shape, UNKNOWN, dtype=np.int8)
+    ternary[plan.free_mask] = FREE
+    ternary[plan.wall_mask] = OCCUPIED
+    coarse = coarsen(ternary, factor)
+    return np.select([coarse == FREE, coarse == OCCUPIED], [0, 1], 2).astype(np.int8)
+
+
+def one_hot(coarse: np.ndarray) -> torch.Tensor:
+    """The network's input ``(3, h, w)``: free, wall and unknown channels."""
+    t = torch.as_tensor(coarse)
+    return torch.stack([t == FREE, t == OCCUPIED, t == UNKNOWN]).float()
+
+
+class CompletionNet(nn.Module):
+    """A U-Net of ``depth`` levels, ``width`` channels at the top, doubling a level: three
+    input channels (:func:`one_hot`) to three class logits a cell."""
+
+    def __init__(self, width: int = 16, depth: int = 3) -> None:
+        super().__init__()
+        self.width, self.depth = int(width), int(depth)
+
+        def block(c_in: int, c_out: int) -> nn.Sequential:
+            return nn.Sequential(
+                nn.Conv2d(c_in, c_out, 3, padding=1), nn.ReLU(),
+                nn.Conv2d(c_out, c_out, 3, padding=1), nn.ReLU(),
+            )  # fmt: skip
+
+        chans = [width * 2**i for i in range(depth + 1)]
+        self.down = nn.ModuleList([block(3, chans[0])])
+        self.down.extend(block(chans[i], chans[i + 1]) for i in range(depth))
+        self.up = nn.ModuleList(
+            nn.ConvTranspose2d(chans[i + 1], chans[i], 2, stride=2) for i in range(depth)
+        )
+        self.merge = nn.ModuleList(block(2 * chans[i], chans[i]) for i in range(depth))
+        self.head = nn.Conv2d(chans[0], len(CLASSES), 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        m = 2**self.depth
+        x = nn.functional.pad(x, (0, -w % m, 0, -h % m), value=0.0)
+        skips = []
+        for i, block in enumerate(self.down):
+            x = block(x if i == 0 else nn.functional.max_pool2d(x, 2))
+            skips.append(x)
+        for i in reversed(range(self.depth)):
+            x = self.merge[i](torch.cat([self.up[i](x), skips[i]], dim=1))
+        return self.head(x)[..., :h, :w]
+
+
+class Completion:
+    """A trained :class:`CompletionNet` (from ``fit``'s file) as the truth a predicted plan
+    takes its unknown cells from: :meth:`__call__` returns a plan-like namespace
+    (``free_mask``, ``wall_mask``) on the map's own cells."""
+
+    def __init__(self, path: str | Path) -> None:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        self.factor = int(blob["factor"])
+        self.net = CompletionNet(int(blob["width"]), int(blob["depth"]))
+        self.net.load_state_dict(blob["state_dict"])
+        self.net.eval()
+
+    def classes(self, ternary: np.ndarray) -> np.ndarray:
+        """The most likely class of each fine cell of ``ternary``."""
+        with torch.no_grad():
+            logits = self.net(one_hot(coarsen(ternary, self.factor))[None])[0]
+        best = logits.argmax(0).numpy()
+        fine = np.repeat(np.repeat(best, self.factor, axis=0), self.factor, axis=1)
+        return fine[: ternary.shape[0], : ternary.shape[1]]
+
+    def __call__(self, ternary: np.ndarray) -> SimpleNamespace:
+        best = self.classes(ternary)
+        return SimpleNamespace(free_mask=best == 0, wall_mask=best == 1)
+
+
+# ---------------------------------------------------------------------------- collect
+def collect(family: str, plans: range, every: int, cell: float, out: Path,
+            overrides=()) -> None:  # fmt: skip
+    """One nearest-frontier episode a plan; its maps every ``every`` steps and the truth."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from mapexplore.floorplan.sources import open_source
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from rollout_bound import config, drive, make
+
+    torch.set_num_threads(1)
+    cfg, params = config(overrides)
+    out.mkdir(parents=True, exist_ok=True)
+    for i in plans:
+        target = out / f"{i}.npz"
+        if target.exists():
+            continue
+        name = f"gen:{family}/train/{i}"
+        env, explorer, steps = make(cfg, params, name)
+        factor = round(cell / explorer.grid.resolution)
+        maps, count = [], [0]
+
+        def before(env, td, maps=maps, count=count, factor=factor) -> None:
+            if count[0] % every == 0:
+                maps.append(coarsen(td.get("slam_map").numpy().astype(np.int8), factor))
+            count[0] += 1
+
+        explorer.before = before
+        start = time.perf_counter()
+        td = env.reset()
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            explorer.reset()
+            drive(env, explorer, td, steps)
+        truth = truth_classes(open_source(name).plan.in_frame(explorer.grid), factor)
+        part = target.with_suffix(".part.npz")
+        np.savez_compressed(part, maps=np.stack(maps), truth=truth, factor=factor)
+        part.rename(target)
+        print(f"{name}: {len(maps)} maps, {time.perf_counter() - start:.1f} s", flush=True)
+
+
+# ---------------------------------------------------------------------------- fit
+def load(data: Path) -> tuple[list, list]:
+    """``(train, check)`` lists of ``(maps, truth)`` a plan; plans of every 10th index
+    are the check."""
+    train, check = [], []
+    for f in sorted(data.glob("*.npz"), key=lambda p: int(p.name.split(".")[0])):
+        if f.name.endswith(".part.npz"):
+            continue
+        blob = np.load(f)
+        (check if int(f.name.split(".")[0]) % 10 == 0 else train).append(
+            (blob["maps"], blob["truth"])
+        )
+    if not train or not check:
+        raise SystemExit(f"{data}: too few plans (need train plans and a check plan)")
+    return train, check
+
+
+def sample(maps: np.ndarray, truth: np.ndarray, j: int, reach: float, cell: float,
+           turn: int = 0) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """Map ``j``'s input and its target (class index; -100 where the loss skips: known
+    cells and unknown ones beyond ``reach`` m), turned by ``turn`` (0..7)."""
+    m = maps[j]
+    known = m != UNKNOWN
+    near = ndimage.distance_transform_edt(~known) * cell <= reach
+    target = np.where(~known & near, truth, -100).astype(np.int64)
+    x, y = one_hot(m), torch.as_tensor(target)
+    if turn & 4:
+        x, y = x.flip(-1), y.flip(-1)
+    return torch.rot90(x, turn & 3, (-2, -1)), torch.rot90(y, turn & 3, (-2, -1))
+
+
+def batches(plans, reach: float, cell: float, size: int, rng, augment: bool):
+    """Shuffled batches of :func:`sample`, padded to the batch's largest map."""
+    items = [(p, j) for p, (maps, _) in enumerate(plans) for j in range(len(maps))]
+    order = rng.permutation(len(items))
+    for s in range(0, len(order), size):
+        xs, ys = [], []
+        for n in order[s : s + size]:
+            p, j = items[n]
+            turn = int(rng.integers(8)) if augment else 0
+            x, y = sample(*plans[p], j, reach, cell, turn)
+            xs.append(x)
+            ys.append(y)
+        h, w = max(x.shape[1] for x in xs), max(x.shape[2] for x in xs)
+        xb = torch.zeros(len(xs), 3, h, w)
+        xb[:, 2] = 1.0  # padding is unknown
+        yb = torch.full((len(ys), h, w), -100, dtype=torch.int64)
+        for b, (x, y) in enumerate(zip(xs, ys, strict=True)):
+            xb[b, :, : x.shape[1], : x.shape[2]] = x
+            yb[b, : y.shape[0], : y.shape[1]] = y
+        yield xb, yb
+
+
+def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> tuple[float, float]:
+    """Mean cross-entropy and accuracy over the scored cells of ``plans``."""
+    loss = right = count = 0.0
+    net.eval()
+    with torch.no_grad():
+        for xb, yb in batches(plans, reach, cell, 16, np.random.default_rng(0), False):
+            logits = net(xb)
+            scored = yb != -100
+            n = int(scored.sum())
+            if n:
+                loss += float(nn.functional.cross_entropy(logits, yb, reduction="sum"))
+                right += float((logits.argmax(1) == yb)[scored].sum())
+                count += n
+    net.train()
+    return loss / max(count, 1), right / max(count, 1)
+
+
+def fit(data: Path, out: Path, epochs: int, seed: int, reach: float, width: int,
+        depth: int, lr: float, size: int) -> None:  # fmt: skip
+    from tqdm import tqdm
+
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    train, check = load(data)
+    factor = int(np.load(next(data.glob("*.npz")))["factor"])
+    cell = 0.05 * factor
+    net = CompletionNet(width, depth)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    best = (math.inf, None)
+    base = evaluate(net, check, reach, cell)
+    print(f"epoch 0: check loss {base[0]:.4f}, accuracy {base[1]:.3f}", flush=True)
+    n_maps = sum(len(m) for m, _ in train)
+    for epoch in range(1, epochs + 1):
+        bar = tqdm(batches(train, reach, cell, size, rng, True), total=-(-n_maps // size),
+                   desc=f"epoch {epoch}", leave=False)  # fmt: skip
+        for xb, yb in bar:
+            loss = nn.functional.cross_entropy(net(xb), yb)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            bar.set_postfix(loss=f"{loss.item():.3f}")
+        check_loss, acc = evaluate(net, check, reach, cell)
+        print(f"epoch {epoch}: check loss {check_loss:.4f}, accuracy {acc:.3f}", flush=True)
+        if check_loss < best[0]:
+            best = (check_loss, {k: v.clone() for k, v in net.state_dict().items()})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({"state_dict": best[1], "width": width, "depth": depth, "factor": factor,
+                "reach": reach, "check_loss": best[0], "seed": seed}, out)  # fmt: skip
+    print(f"kept check loss {best[0]:.4f}: {out}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("collect", help="SLAM maps and truth from nearest-frontier episodes")
+    c.add_argument("--family", default="rooms")
+    c.add_argument("--plans", default="0:300", help="train plan indices START:STOP")
+    c.add_argument("--every", type=int, default=25, help="control steps between maps")
+    c.add_argument("--cell", type=float, default=0.1, help="the kept maps' cell (m)")
+    c.add_argument("--out", type=Path, required=True)
+    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    f = sub.add_parser("fit", help="train the completion network on collected maps")
+    f.add_argument("--data", type=Path, required=True)
+    f.add_argument("--out", type=Path, required=True)
+    f.add_argument("--epochs", type=int, default=6)
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--reach", type=float, default=3.0, help="scored cells' reach (m)")
+    f.add_argument("--width", type=int, default=16)
+    f.add_argument("--depth", type=int, default=3)
+    f.add_argument("--lr", type=float, default=1e-3)
+    f.add_argument("--batch", type=int, default=16)
+    args = parser.parse_args(argv)
+    if args.command == "collect":
+        try:
+            start, stop = (int(v) for v in args.plans.split(":"))
+        except ValueError:
+            parser.error(f"--plans: START:STOP, not {args.plans!r}")
+        if args.every < 1 or args.cell < 0.05:
+            parser.error("--every must be ≥ 1 and --cell ≥ 0.05 m (the map's cell)")
+        collect(args.family, range(start, stop), args.every, args.cell, args.out, args.set)
+    else:
+        if not args.data.is_dir():
+            parser.error(f"--data: {args.data} is not a folder of collected maps")
+        fit(args.data, args.out, args.epochs, args.seed, args.reach, args.width, args.depth,
+            args.lr, args.batch)  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,154 @@
+"""Receding tours over a predicted plan (``analysis/predicted_plan_route.py``) and the
+learned map completion they can plan over (``analysis/map_completion.py``)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
+
+from conftest import ROOT  # isort: skip
+
+
+@pytest.fixture
+def scripts(monkeypatch):
+    """``analysis/predicted_plan_route.py`` and ``analysis/map_completion.py`` as modules,
+    their siblings importable by name."""
+    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
+    loaded = {}
+    for name in ("map_completion", "predicted_plan_route"):
+        spec = importlib.util.spec_from_file_location(name, ROOT / "analysis" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        monkeypatch.setitem(sys.modules, name, module)
+        spec.loader.exec_module(module)
+        loaded[name] = module
+    return SimpleNamespace(**loaded)
+
+
+def _box(h: int = 40, w: int = 60):
+    """A walled box, its right half unknown to the map."""
+    wall = np.zeros((h, w), dtype=bool)
+    wall[[0, -1], :] = wall[:, [0, -1]] = True
+    free = ~wall
+    truth = SimpleNamespace(free_mask=free, wall_mask=wall)
+    ternary = np.full((h, w), UNKNOWN, dtype=np.int8)
+    ternary[:, :20][free[:, :20]] = FREE
+    ternary[:, :20][wall[:, :20]] = OCCUPIED
+    return truth, ternary
+
+
+def test_the_predicted_plan_takes_the_truth_within_the_horizon_and_no_further(scripts):
+    truth, ternary = _box()
+    grid = SimpleNamespace(resolution=0.05)
+    plan0, pred0 = scripts.predicted_plan_route.predicted(ternary, truth, 0.0, grid)
+    assert (pred0 == ternary).all() and not (plan0.free_mask & (ternary == UNKNOWN)).any()
+    plan, pred = scripts.predicted_plan_route.predicted(ternary, truth, 0.5, grid)
+    assert (pred[:, :20] == ternary[:, :20]).all()  # what the map knows stays
+    assert pred[20, 29] == FREE and pred[20, 31] == UNKNOWN  # 10 cells = 0.5 m beyond it
+    assert pred[0, 25] == OCCUPIED and plan.wall_mask[0, 25] and plan.clearance[1, 25] == 0.05
+    plan_all, pred_all = scripts.predicted_plan_route.predicted(ternary, truth, np.inf, grid)
+    assert (plan_all.free_mask == truth.free_mask).all() and (pred_all != UNKNOWN).all()
+
+
+def test_a_receding_tour_of_no_reach_is_nearest_frontier_and_one_over_the_plan_is_shorter(
+    scripts,
+):
+    """Horizon 0 predicts nothing, so every decision is the nearest frontier's, step for
+    step; over the whole true plan (at 2 m) the tour is shorter on the first `rooms` val
+    plan, and both repeat the committed rows."""
+    ppr = scripts.predicted_plan_route
+    rows = ppr.run("rooms", 1, [0.0, np.inf], 0.9, 0.25, 20, overrides=["env.lidar.max_range=2"])
+    rows = rows.set_index("route")
+    assert list(rows.index) == ["nearest", "horizon=0", "horizon=inf"]
+    assert rows["success"].all()
+    assert rows.loc["horizon=0", "path_m"] == rows.loc["nearest", "path_m"]
+    assert rows.loc["horizon=0", "decisions"] == rows.loc["nearest", "decisions"]
+    assert rows.loc["horizon=inf", "path_m"] < 0.9 * rows.loc["nearest", "path_m"]
+    done = ROOT / "analysis/results/explorer/predicted_plan_route_range2/rooms/episodes.csv"
+    done = pd.read_csv(done)
+    done = done[done["floorplan"] == "gen:rooms/val/0"].set_index("route")
+    for route in ("nearest", "horizon=inf"):
+        assert rows.loc[route, "path_m"] == done.loc[route, "path_m"], route
+
+
+def test_the_page_orders_routes_by_predictor_then_reach(scripts, tmp_path):
+    ppr = scripts.predicted_plan_route
+    rows = [("nearest", "a", 1, 10.0, 50), ("nearest", "b", 1, 20.0, 60),
+            ("horizon=inf", "a", 1, 8.0, 5), ("horizon=inf", "b", 1, 16.0, 7),
+            ("horizon=2", "a", 1, 9.0, 6), ("horizon=2", "b", 1, 20.0, 8),
+            ("completion, horizon=2", "a", 1, 12.0, 9),
+            ("completion, horizon=2", "b", 0, 0.0, 9)]  # fmt: skip
+    episodes = pd.DataFrame(rows, columns=["route", "floorplan", "success", "path_m", "decisions"])
+    text = ppr.page(episodes, "rooms", 0.9, 0.25, 20)
+    table = [line for line in text.splitlines() if line.startswith("| ")][2:]
+    assert [line.split(" |")[0] for line in table] == [
+        "| horizon=2 m", "| horizon=inf m", "| completion, horizon=2 m"
+    ]  # fmt: skip
+    assert "| horizon=inf m | 2 | 2/2 | 0.800 (0.800–0.800) | 6 |" in text
+    assert "| completion, horizon=2 m | 2 | 1/2 |" in text
+    ppr.figure(episodes, "rooms", tmp_path / "ratios.png", (), ppr.tour_groups(episodes), "t")
+    assert (tmp_path / "ratios.png").stat().st_size > 1000
+
+
+def test_bad_arguments_are_one_line(scripts, tmp_path, capsys):
+    for argv, says in [
+        (["--horizon", "two"], "--horizon: comma-separated metres or inf"),
+        (["--horizon", "-1"], "--horizon must be ≥ 0"),
+        (["--cover", "0"], "--cover in (0, 1]"),
+    ]:
+        with pytest.raises(SystemExit):
+            scripts.predicted_plan_route.main([*argv, "--out", str(tmp_path)])
+        assert says in capsys.readouterr().err
+    for argv, says in [
+        (["collect", "--plans", "3", "--out", str(tmp_path)], "--plans: START:STOP"),
+        (["fit", "--data", str(tmp_path / "none"), "--out", "x.pt"], "is not a folder"),
+    ]:
+        with pytest.raises(SystemExit):
+            scripts.map_completion.main(argv)
+        assert says in capsys.readouterr().err
+
+
+def test_coarse_cells_keep_walls_first_and_the_net_keeps_any_map_size(scripts):
+    mc = scripts.map_completion
+    fine = np.array([[FREE, OCCUPIED, UNKNOWN, UNKNOWN, FREE],
+                     [FREE, FREE, UNKNOWN, FREE, UNKNOWN]], dtype=np.int8)  # fmt: skip
+    assert mc.coarsen(fine, 2).tolist() == [[OCCUPIED, FREE, FREE]]
+    truth = SimpleNamespace(free_mask=fine == FREE, wall_mask=fine == OCCUPIED)
+    assert mc.truth_classes(truth, 2).tolist() == [[1, 0, 0]]
+    net = mc.CompletionNet(width=4, depth=2)
+    assert net(torch.zeros(2, 3, 13, 22)).shape == (2, 3, 13, 22)
+
+
+def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
+    """Fitted to maps of walled boxes, each known up to a random column, the completion
+    predicts the unknown inside as free and the border as wall on a box it has not seen;
+    the saved file loads as a :class:`Completion` that fills a fine map."""
+    mc = scripts.map_completion
+    rng = np.random.default_rng(0)
+    for i in range(12):
+        h, w = rng.integers(14, 24, size=2)
+        truth = np.zeros((h, w), dtype=np.int8)  # free
+        truth[[0, -1], :] = truth[:, [0, -1]] = 1  # wall
+        maps = []
+        for _ in range(4):
+            m = np.where(truth == 1, OCCUPIED, FREE).astype(np.int8)
+            m[:, rng.integers(3, w - 3) :] = UNKNOWN
+            maps.append(m)
+        np.savez_compressed(tmp_path / f"{i}.npz", maps=np.stack(maps), truth=truth, factor=2)
+    out = tmp_path / "completion.pt"
+    mc.fit(tmp_path, out, epochs=30, seed=0, reach=3.0, width=8, depth=2, lr=3e-3, size=8)
+    completion = mc.Completion(out)
+    truth, ternary = _box(36, 44)  # fine cells; coarse 18 x 22
+    classes = completion.classes(ternary)
+    unknown = ternary == UNKNOWN
+    right = (classes == np.where(truth.wall_mask, 1, 0))[unknown].mean()
+    assert right > 0.9, right
+    plan = completion(ternary)
+    assert plan.free_mask.shape == ternary.shape and plan.free_mask[18, 30]
