@@ -150,11 +150,24 @@ class PredictedTour(KnownPlan):
         return KnownPlan.due(self, ternary, pose, seen)
 
 
+class Optimistic:
+    """The predictor that knows nothing: every unknown cell is free."""
+
+    def __call__(self, ternary: np.ndarray) -> SimpleNamespace:
+        return SimpleNamespace(free_mask=np.ones(ternary.shape, dtype=bool),
+                               wall_mask=np.zeros(ternary.shape, dtype=bool))  # fmt: skip
+
+
+#: The route prefix of each predictor, in the page's order.
+PREFIX = {"truth": "", "optimistic": "optimistic, ", "completion": "completion, "}
+
+
 def run(family: str, count: int, horizons, cover: float, spacing: float, min_gain: int,
-        out=None, done=None, overrides=(), completion=None):  # fmt: skip
-    """The episodes: on each plan nearest frontier, then a receding tour per horizon over
-    the true plan, and with ``completion`` (a file of ``map_completion.py fit``) one per
-    horizon over its prediction; each row is written to ``out`` as soon as it is made, and
+        out=None, done=None, overrides=(), predictors=("truth",), completion=None):  # fmt: skip
+    """The episodes: on each plan nearest frontier, then a receding tour per predictor and
+    horizon: over the true plan (``truth``), over unknown cells taken as free
+    (``optimistic``), or over the prediction of ``completion`` (a file of
+    ``map_completion.py fit``). Each row is written to ``out`` as soon as it is made, and
     the ``(route, plan)`` rows of ``done`` are kept, not run again."""
     from map_completion import Completion
     from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -165,10 +178,15 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     cfg, params = config(overrides)
     rows = [] if done is None else done.to_dict("records")
     have = {(str(r["route"]), r["floorplan"]) for r in rows}
-    learned = None if completion is None else Completion(completion)
-    routes = [("nearest", None, None)] + [(f"horizon={h:g}", h, None) for h in horizons]
-    if learned is not None:
-        routes += [(f"{LEARNED}horizon={h:g}", h, learned) for h in horizons]
+    made = {
+        "truth": lambda: None,
+        "optimistic": Optimistic,
+        "completion": lambda: Completion(completion),
+    }
+    routes = [("nearest", None, None)]
+    for name in predictors:
+        model = made[name]()
+        routes += [(f"{PREFIX[name]}horizon={h:g}", h, model) for h in horizons]
     for i in range(count):
         plan_name = f"gen:{family}/val/{i}"
         for route, horizon, model in routes:
@@ -193,13 +211,11 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     return pd.DataFrame(rows)
 
 
-#: The prefix of the routes over the learned completion's prediction.
-LEARNED = "completion, "
-
-
-def order(route: str) -> tuple[bool, float]:
-    """Routes over the true plan first, then over the completion's; by horizon."""
-    return route.startswith(LEARNED), float(route.split("=", 1)[1])
+def order(route: str) -> tuple[int, float]:
+    """Routes over the true plan first, then the optimistic ones, then the completion's;
+    by horizon."""
+    prefix = route.rsplit("horizon=", 1)[0]
+    return list(PREFIX.values()).index(prefix), float(route.split("=", 1)[1])
 
 
 def tour_groups(episodes: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
@@ -244,12 +260,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cover", type=float, default=0.9)
     parser.add_argument("--spacing", type=float, default=0.25)
     parser.add_argument("--min-gain", type=int, default=20)
-    parser.add_argument(
-        "--completion",
-        type=Path,
-        default=None,
-        help="a map_completion.py fit file: tours over its prediction too",
-    )
+    parser.add_argument("--predictors", default="truth",
+                        help=f"comma-separated, of {', '.join(PREFIX)}")  # fmt: skip
+    parser.add_argument("--completion", type=Path, default=None,
+                        help="the completion predictor's file (map_completion.py fit)")  # fmt: skip
     add_set_arg(parser)
     add_output_args(parser)
     args = parser.parse_args(argv)
@@ -259,12 +273,17 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--horizon: comma-separated metres or inf, not {args.horizon!r}")
     if any(h < 0 for h in horizons) or not 0.0 < args.cover <= 1.0:
         parser.error("--horizon must be ≥ 0 and --cover in (0, 1]")
+    predictors = [v for v in args.predictors.split(",") if v]
+    if not set(predictors) <= set(PREFIX):
+        parser.error(f"--predictors: of {', '.join(PREFIX)}, not {args.predictors!r}")
+    if "completion" in predictors and (args.completion is None or not args.completion.is_file()):
+        parser.error("the completion predictor needs --completion FILE (map_completion.py fit)")
     out, done = output(parser, args)
     hold_protocol(parser, out, args.set, done is not None or args.page_only,
                   writes=not args.page_only)  # fmt: skip
     if not args.page_only:
         run(args.family, args.count, horizons, args.cover, args.spacing, args.min_gain,
-            out / "episodes.csv", done, args.set, args.completion)  # fmt: skip
+            out / "episodes.csv", done, args.set, predictors, args.completion)  # fmt: skip
     episodes = pd.read_csv(out / "episodes.csv")
     text = page(episodes, args.family, args.cover, args.spacing, args.min_gain, args.set)
     figure(episodes, args.family, out / "ratios.png", args.set, tour_groups(episodes),
