@@ -36,6 +36,7 @@ import math
 import sys
 from pathlib import Path
 
+import numba
 import numpy as np
 import pandas as pd
 import torch
@@ -57,16 +58,19 @@ from mapexplore.agents.frontier import Candidates, FrontierExplorer, traversal_c
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
 
 
-def visibility(plan, spacing: float, margin: float, sensor_range: float, rays: int = 360):
-    """Viewpoint cells ``(n, 2)`` on a lattice of ``spacing`` m with clearance ``margin``,
-    and a sparse ``(n, cells)`` matrix of the free cells each sees within ``sensor_range``
-    (rays stop at the first wall cell)."""
+def visibility(plan, spacing: float, margin: float, sensor_range: float, rays: int = 360,
+               where: np.ndarray | None = None):  # fmt: skip
+    """Viewpoint cells ``(n, 2)`` on a lattice of ``spacing`` m with clearance ``margin``
+    (and within the mask ``where`` when given), and a sparse ``(n, cells)`` matrix of the
+    free cells each sees within ``sensor_range`` (rays stop at the first wall cell)."""
     from scipy import sparse
 
     res, free, wall = plan.grid.resolution, plan.free_mask, plan.wall_mask
     h, w = free.shape
     step = max(1, round(spacing / res))
     ok = free & (plan.clearance >= margin)
+    if where is not None:
+        ok &= where
     rows, cols = np.nonzero(ok)
     keep = (rows % step == 0) & (cols % step == 0)
     views = np.stack([rows[keep], cols[keep]], axis=1)
@@ -74,20 +78,42 @@ def visibility(plan, spacing: float, margin: float, sensor_range: float, rays: i
     radii = np.arange(0.0, sensor_range, res / 2) / res  # in cells
     dr = np.sin(angles)[:, None] * radii[None, :]
     dc = np.cos(angles)[:, None] * radii[None, :]
-    data_rows, data_cols = [], []
-    for i, (r0, c0) in enumerate(views):
-        r = np.clip(np.round(r0 + dr).astype(int), 0, h - 1)
-        c = np.clip(np.round(c0 + dc).astype(int), 0, w - 1)
-        blocked = np.cumsum(wall[r, c], axis=1) > 0  # at and beyond the first wall cell
-        seen = ~blocked & free[r, c]
-        idx = np.unique(r[seen] * w + c[seen])
-        data_rows.append(np.full(len(idx), i))
-        data_cols.append(idx)
-    rr, cc = np.concatenate(data_rows), np.concatenate(data_cols)
+    views = views.astype(np.int64)
+    counts = np.zeros(len(views), dtype=np.int64)
+    _cast(views, dr, dc, free, wall, counts, np.zeros(0, dtype=np.int64))
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    cells = np.zeros(indptr[-1], dtype=np.int64)
+    _cast(views, dr, dc, free, wall, counts, cells)
     vis = sparse.csr_matrix(
-        (np.ones(len(rr), dtype=np.float32), (rr, cc)), shape=(len(views), h * w)
+        (np.ones(len(cells), dtype=np.float32), cells, indptr), shape=(len(views), h * w)
     )
+    vis.sort_indices()
     return views, vis
+
+
+@numba.njit(cache=True, nogil=True)
+def _cast(views, dr, dc, free, wall, counts, cells) -> None:
+    """The free cells each viewpoint sees along the rays ``(dr, dc)`` (cell offsets, ray by
+    sample), each cell once, up to the first wall cell of a ray: counted into ``counts``
+    when ``cells`` is empty, else written there (viewpoint after viewpoint)."""
+    h, w = free.shape
+    stamp = np.full(h * w, -1, dtype=np.int64)
+    at = 0
+    for i in range(len(views)):
+        r0, c0, n = views[i, 0], views[i, 1], 0
+        for a in range(dr.shape[0]):
+            for k in range(dr.shape[1]):
+                r = min(max(int(np.rint(r0 + dr[a, k])), 0), h - 1)
+                c = min(max(int(np.rint(c0 + dc[a, k])), 0), w - 1)
+                if wall[r, c]:
+                    break
+                if free[r, c] and stamp[r * w + c] != i:
+                    stamp[r * w + c] = i
+                    if len(cells):
+                        cells[at] = r * w + c
+                        at += 1
+                    n += 1
+        counts[i] = n
 
 
 def open_tour(dist: np.ndarray, exact: int = 13) -> list[int]:

@@ -97,10 +97,13 @@ class PredictedTour(KnownPlan):
         plan, pred = predicted(ternary, truth, self.horizon, self.grid)
         unknown = ternary == UNKNOWN
         worth = None
-        if np.count_nonzero(plan.free_mask & unknown) >= self.min_gain:
+        hidden = plan.free_mask & unknown
+        if np.count_nonzero(hidden) >= self.min_gain:
             margin = self.robot_radius + p.inflation_margin
+            # a viewpoint beyond the lidar's range of every hidden cell would show none
+            near = ndimage.distance_transform_edt(~hidden) * res <= self.sensor_range + res
             self.views, self.vis = visibility(plan, self.spacing, margin + 0.02,
-                                              self.sensor_range)  # fmt: skip
+                                              self.sensor_range, where=near)  # fmt: skip
             self.cost, _ = traversal_costs(pred, res, margin, p.wall_clearance, p.wall_cost)
             r0, c0 = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
             mcp = MCP_Geometric(self._open(r0, c0), fully_connected=True)

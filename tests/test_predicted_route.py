@@ -152,3 +152,33 @@ def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
     assert right > 0.9, right
     plan = completion(ternary)
     assert plan.free_mask.shape == ternary.shape and plan.free_mask[18, 30]
+
+
+def test_the_compiled_visibility_is_the_ray_by_ray_one(monkeypatch):
+    """``known_plan_route.visibility`` casts its rays in a compiled loop; each viewpoint's
+    cells are those of casting every ray with numpy, up to its first wall cell."""
+    import math
+
+    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
+    import known_plan_route as kpr
+
+    rng = np.random.default_rng(1)
+    wall = rng.random((50, 70)) < 0.04
+    wall[[0, -1], :] = wall[:, [0, -1]] = True
+    free = ~wall
+    free[30:, 40:] = False  # a region neither free nor wall: seen through, never counted
+    plan = SimpleNamespace(grid=SimpleNamespace(resolution=0.05), free_mask=free,
+                           wall_mask=wall, clearance=np.ones(free.shape))  # fmt: skip
+    where = np.zeros(free.shape, dtype=bool)
+    where[:, :50] = True
+    views, vis = kpr.visibility(plan, 0.25, 0.0, 1.0, rays=90, where=where)
+    assert len(views) and (views[:, 1] < 50).all()
+    angles = np.linspace(0.0, 2 * math.pi, 90, endpoint=False)
+    radii = np.arange(0.0, 1.0, 0.025) / 0.05
+    dr, dc = np.sin(angles)[:, None] * radii, np.cos(angles)[:, None] * radii
+    for i, (r0, c0) in enumerate(views):
+        r = np.clip(np.round(r0 + dr).astype(int), 0, 49)
+        c = np.clip(np.round(c0 + dc).astype(int), 0, 69)
+        seen = ~(np.cumsum(wall[r, c], axis=1) > 0) & free[r, c]
+        assert vis[i].indices.tolist() == np.unique(r[seen] * 70 + c[seen]).tolist(), i
+        assert (vis[i].data == 1.0).all()
