@@ -1,30 +1,33 @@
-"""How far ahead a map predictor would have to see: tours planned again at every decision
-over the SLAM map and the true plan within ``horizon`` metres of what the map knows.
+"""Tours over a predicted plan, planned again at every decision: over the SLAM map and,
+within ``horizon`` metres of what it knows, the true plan, unknown cells taken as free, or
+a learned map completion's prediction.
 
-    python analysis/predicted_plan_route.py --family rooms --count 10 \
-        --horizon 0.5,1,2,4,inf --out analysis/results/explorer/predicted_plan_route \
-        [--set env.lidar.max_range=2]
+    python analysis/predicted_plan_route.py --family rooms --count 20 --horizon 0.5,1,2 \
+        --predictors truth,optimistic,completion --completion FILE \
+        --out analysis/results/explorer/predicted_plan_route [--set env.lidar.max_range=2]
 
 A known-plan tour (``analysis/known_plan_route.py``) plans one route over the whole plan at
 the start. An explorer of the partial map can only plan over what it knows and what it
-predicts of the rest. This script stands a perfect predictor of limited reach in for a
-learned one: at each decision the predicted plan is the SLAM map's known cells and, of its
-unknown cells, those within ``horizon`` m of a known cell as the true plan has them (the
-rest stay unknown). The explorer then takes the first stop of a tour over that plan: a
-greedy set cover of viewpoints that sees a share ``--cover`` of the predicted plan's free
-cells the map does not know, in the order of the shortest open tour from the robot. Paths
-are planned on the predicted plan; a newly seen wall on the path, arrival,
-``planner_every`` steps or a goal that no longer shows ``--min-gain`` unknown cells bring
-the next decision. With nothing left to cover it takes the nearest frontier.
+predicts of the rest. At each decision the predicted plan here is the SLAM map's known
+cells and, of its unknown cells, those within ``horizon`` m of a known cell as the
+predictor has them (the rest stay unknown). Predictors (``--predictors``):
 
-With ``horizon = inf`` it is the known-plan tour planned again at every decision; as the
-horizon shrinks towards 0 it tends to a tour over frontiers. The horizon at which its route
-stops beating nearest frontier is about how far beyond the map a learned predictor must
-see the plan for a tour over its prediction to pay.
+* ``truth``: the true plan, a perfect predictor of limited reach; it sees the unseen plan,
+  which no explorer can.
+* ``optimistic``: every unknown cell free, the predictor that knows nothing.
+* ``completion``: a learned map completion (``analysis/map_completion.py``, ``--completion``).
+
+The explorer then takes the first stop of a tour over that plan: a greedy set cover of
+viewpoints that sees a share ``--cover`` of the predicted plan's free cells the map does
+not know, in the order of the shortest open tour from the robot. Paths are planned on the
+predicted plan; a newly seen wall on the path, arrival, ``planner_every`` steps or a goal
+that no longer shows ``--min-gain`` unknown cells bring the next decision. With nothing
+left to cover it takes the nearest frontier; at ``horizon = 0`` it is nearest frontier.
 
 The protocol is the known-plan routes' (the benchmark's sensor and T, the first start, one
 episode, the first ``count`` plans of the ``val`` split, nearest frontier run beside them).
-Writes ``episodes.csv`` (one row per route and plan), ``ratios.png`` and ``README.md``.
+Writes ``episodes.csv`` (one row per route and plan: success, path, decisions, seconds),
+``ratios.png`` and ``README.md``; ``--resume`` runs only the rows it lacks.
 """
 
 from __future__ import annotations
@@ -233,13 +236,15 @@ def page(episodes: pd.DataFrame, family: str, cover: float, spacing: float, min_
     ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
     changed = f" The benchmark's config changed by `{' '.join(overrides)}`." if overrides else ""
     lines = [
-        f"# Receding tours over a predicted `{family}` plan, by the predictor's reach",
+        f"# Receding tours over a predicted `{family}` plan",
         "",
         "Made by `analysis/predicted_plan_route.py` (its docstring has the protocol): one",
         "episode per plan and route, the first plans of the val split, intervals over plans",
         "(paired bootstrap, 95 %). The predicted plan is the SLAM map and, within `horizon` m",
-        f"of its known cells, the true plan. Tours cover {cover:g} of the predicted unknown",
-        f"free cells; viewpoints every {spacing:g} m, kept while they show {min_gain} cells.",
+        "of its known cells, the predictor's: the true plan (no prefix), every unknown cell",
+        "free (`optimistic`) or the learned map completion's (`completion`). Tours cover",
+        f"{cover:g} of the predicted unknown free cells; viewpoints every {spacing:g} m, kept",
+        f"while they show {min_gain} unknown cells.",
         f"Nearest frontier reached C on {int(ref['success'].sum())}/{len(ref)}.{changed}",
         "",
         "| route | plans | at C | path / nearest frontier's (95 % CI) | decisions |",
