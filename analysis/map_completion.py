@@ -3,8 +3,8 @@ cells hold (free, wall, or outside the plan), trained on the generator's train p
 
     python analysis/map_completion.py collect --family rooms --plans 0:300 \
         --out runs/completion/rooms [--set env.lidar.max_range=2]
-    python analysis/map_completion.py fit --data runs/completion/rooms \
-        --out analysis/weights/completion_rooms.pt [--epochs 6 --seed 0]
+    python analysis/map_completion.py fit --data runs/completion/rooms [MORE ...] \
+        --out analysis/weights/completion.pt [--epochs 6 --seed 0]
 
 ``collect`` runs nearest frontier once on each plan (the known-plan routes' protocol,
 ``analysis/known_plan_route.py``) and keeps the SLAM map every ``--every`` control steps with
@@ -174,20 +174,25 @@ def collect(family: str, plans: range, every: int, cell: float, out: Path,
 
 
 # ---------------------------------------------------------------------------- fit
-def load(data: Path) -> tuple[list, list]:
-    """``(train, check)`` lists of ``(maps, truth)`` a plan; plans of every 10th index
-    are the check."""
-    train, check = [], []
-    for f in sorted(data.glob("*.npz"), key=lambda p: int(p.name.split(".")[0])):
-        if f.name.endswith(".part.npz"):
-            continue
-        blob = np.load(f)
-        (check if int(f.name.split(".")[0]) % 10 == 0 else train).append(
-            (blob["maps"], blob["truth"])
-        )
+def load(folders: list[Path]) -> tuple[list, list, int]:
+    """``(train, check, factor)``: lists of ``(maps, truth)`` a plan of the collected
+    ``folders``, the plans of every 10th index the check, and their coarse cell's factor."""
+    train, check, factors = [], [], set()
+    for data in folders:
+        for f in sorted(data.glob("*.npz"), key=lambda p: int(p.name.split(".")[0])):
+            if f.name.endswith(".part.npz"):
+                continue
+            blob = np.load(f)
+            factors.add(int(blob["factor"]))
+            (check if int(f.name.split(".")[0]) % 10 == 0 else train).append(
+                (blob["maps"], blob["truth"])
+            )
     if not train or not check:
-        raise SystemExit(f"{data}: too few plans (need train plans and a check plan)")
-    return train, check
+        raise SystemExit(f"{', '.join(map(str, folders))}: too few plans (need train plans "
+                         "and a check plan, of every 10th index)")  # fmt: skip
+    if len(factors) > 1:
+        raise SystemExit(f"the folders' maps have different cells: factors {sorted(factors)}")
+    return train, check, factors.pop()
 
 
 def sample(maps: np.ndarray, truth: np.ndarray, j: int, reach: float, cell: float,
@@ -243,14 +248,13 @@ def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> tuple[floa
     return loss / max(count, 1), right / max(count, 1)
 
 
-def fit(data: Path, out: Path, epochs: int, seed: int, reach: float, width: int,
+def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width: int,
         depth: int, lr: float, size: int) -> None:  # fmt: skip
     from tqdm import tqdm
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    train, check = load(data)
-    factor = int(np.load(next(data.glob("*.npz")))["factor"])
+    train, check, factor = load(data)
     cell = 0.05 * factor
     net = CompletionNet(width, depth)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
@@ -288,7 +292,7 @@ def main(argv: list[str] | None = None) -> None:
     c.add_argument("--out", type=Path, required=True)
     c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     f = sub.add_parser("fit", help="train the completion network on collected maps")
-    f.add_argument("--data", type=Path, required=True)
+    f.add_argument("--data", type=Path, nargs="+", required=True, help="collected folders")
     f.add_argument("--out", type=Path, required=True)
     f.add_argument("--epochs", type=int, default=6)
     f.add_argument("--seed", type=int, default=0)
@@ -307,8 +311,9 @@ def main(argv: list[str] | None = None) -> None:
             parser.error("--every must be ≥ 1 and --cell ≥ 0.05 m (the map's cell)")
         collect(args.family, range(start, stop), args.every, args.cell, args.out, args.set)
     else:
-        if not args.data.is_dir():
-            parser.error(f"--data: {args.data} is not a folder of collected maps")
+        for folder in args.data:
+            if not folder.is_dir():
+                parser.error(f"--data: {folder} is not a folder of collected maps")
         fit(args.data, args.out, args.epochs, args.seed, args.reach, args.width, args.depth,
             args.lr, args.batch)  # fmt: skip
 

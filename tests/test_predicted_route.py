@@ -143,7 +143,7 @@ def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
             maps.append(m)
         np.savez_compressed(tmp_path / f"{i}.npz", maps=np.stack(maps), truth=truth, factor=2)
     out = tmp_path / "completion.pt"
-    mc.fit(tmp_path, out, epochs=30, seed=0, reach=3.0, width=8, depth=2, lr=3e-3, size=8)
+    mc.fit([tmp_path], out, epochs=30, seed=0, reach=3.0, width=8, depth=2, lr=3e-3, size=8)
     completion = mc.Completion(out)
     truth, ternary = _box(36, 44)  # fine cells; coarse 18 x 22
     classes = completion.classes(ternary)
