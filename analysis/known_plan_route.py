@@ -333,7 +333,7 @@ def figure(episodes: pd.DataFrame, family: str, path: Path, overrides=(), groups
 
     ref = episodes[episodes["route"] == "nearest"].set_index("floorplan")
     groups = routes(episodes) if groups is None else groups
-    fig, ax = plt.subplots(figsize=(1.0 + 0.8 * len(groups), 3.6))
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.0 + 0.8 * len(groups)), 3.6))
     for i, (_, t) in enumerate(groups):
         both = t.index[(t["success"] == 1) & (ref.loc[t.index, "success"] == 1)]
         ratio = t.loc[both, "path_m"] / ref.loc[both, "path_m"]
@@ -343,6 +343,7 @@ def figure(episodes: pd.DataFrame, family: str, path: Path, overrides=(), groups
         ax.errorbar(i, r, yerr=[[r - lo], [hi - r]], fmt="_", color="black", ms=20, capsize=4)
     ax.axhline(1.0, color="grey", lw=0.8)
     ax.axhline(0.9, color="grey", lw=0.8, ls="--")
+    ax.set_xlim(-0.6, len(groups) - 0.4)
     labels = [g[0].replace(" of these a plan", "") for g in groups]
     ax.set_xticks(range(len(groups)), labels, rotation=30, ha="right")
     ax.set_ylabel("path / nearest frontier's")
