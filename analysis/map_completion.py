@@ -14,8 +14,9 @@ coarse cell is a wall where any of its fine cells is, else free where any is, el
 (the truth's third class, outside, where neither).
 
 ``fit`` trains :class:`CompletionNet` with cross-entropy on the unknown cells within
-``--reach`` m of a known one, each map in one of its eight flips and quarter turns at random,
-on the plans of every 10th index held out as check; it prints each epoch's check loss and
+``--reach`` m of a known one, each map in one of its eight flips and quarter turns at random
+and cut to a ``--crop`` window around a scored cell, with the plans of every 10th index held
+out as check (whole maps); it prints each epoch's check loss and
 accuracy and keeps the epoch of least check loss. :class:`Completion` then fills a map for
 ``analysis/predicted_plan_route.py --completion``.
 """
@@ -209,8 +210,22 @@ def sample(maps: np.ndarray, truth: np.ndarray, j: int, reach: float, cell: floa
     return torch.rot90(x, turn & 3, (-2, -1)), torch.rot90(y, turn & 3, (-2, -1))
 
 
-def batches(plans, reach: float, cell: float, size: int, rng, augment: bool):
-    """Shuffled batches of :func:`sample`, padded to the batch's largest map."""
+def crop(x: torch.Tensor, y: torch.Tensor, side: int, rng) -> tuple[torch.Tensor, torch.Tensor]:
+    """A ``side`` x ``side`` window of a sample (or all of a smaller map) around one of
+    its scored cells, drawn by ``rng``."""
+    scored = torch.nonzero(y != -100)
+    if not len(scored):
+        return x, y
+    r, c = (int(v) for v in scored[int(rng.integers(len(scored)))])
+    h, w = y.shape
+    r0 = min(max(r - side // 2, 0), max(h - side, 0))
+    c0 = min(max(c - side // 2, 0), max(w - side, 0))
+    return x[:, r0 : r0 + side, c0 : c0 + side], y[r0 : r0 + side, c0 : c0 + side]
+
+
+def batches(plans, reach: float, cell: float, size: int, rng, augment: bool, side: int = 0):
+    """Shuffled batches of :func:`sample`, padded to the batch's largest map; with
+    ``augment``, each turned at random and cut to a ``side`` window (0: whole)."""
     items = [(p, j) for p, (maps, _) in enumerate(plans) for j in range(len(maps))]
     order = rng.permutation(len(items))
     for s in range(0, len(order), size):
@@ -219,6 +234,8 @@ def batches(plans, reach: float, cell: float, size: int, rng, augment: bool):
             p, j = items[n]
             turn = int(rng.integers(8)) if augment else 0
             x, y = sample(*plans[p], j, reach, cell, turn)
+            if augment and side:
+                x, y = crop(x, y, side, rng)
             xs.append(x)
             ys.append(y)
         h, w = max(x.shape[1] for x in xs), max(x.shape[2] for x in xs)
@@ -249,7 +266,7 @@ def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> tuple[floa
 
 
 def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width: int,
-        depth: int, lr: float, size: int) -> None:  # fmt: skip
+        depth: int, lr: float, size: int, side: int = 0) -> None:  # fmt: skip
     from tqdm import tqdm
 
     torch.manual_seed(seed)
@@ -258,12 +275,12 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
     cell = 0.05 * factor
     net = CompletionNet(width, depth)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
-    best = (math.inf, None)
+    best = (math.inf, None, 0, 0.0)
     base = evaluate(net, check, reach, cell)
     print(f"epoch 0: check loss {base[0]:.4f}, accuracy {base[1]:.3f}", flush=True)
     n_maps = sum(len(m) for m, _ in train)
     for epoch in range(1, epochs + 1):
-        bar = tqdm(batches(train, reach, cell, size, rng, True), total=-(-n_maps // size),
+        bar = tqdm(batches(train, reach, cell, size, rng, True, side), total=-(-n_maps // size),
                    desc=f"epoch {epoch}", leave=False)  # fmt: skip
         for xb, yb in bar:
             loss = nn.functional.cross_entropy(net(xb), yb)
@@ -274,11 +291,12 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
         check_loss, acc = evaluate(net, check, reach, cell)
         print(f"epoch {epoch}: check loss {check_loss:.4f}, accuracy {acc:.3f}", flush=True)
         if check_loss < best[0]:
-            best = (check_loss, {k: v.clone() for k, v in net.state_dict().items()})
+            best = (check_loss, {k: v.clone() for k, v in net.state_dict().items()}, epoch, acc)
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"state_dict": best[1], "width": width, "depth": depth, "factor": factor,
-                "reach": reach, "check_loss": best[0], "seed": seed}, out)  # fmt: skip
-    print(f"kept check loss {best[0]:.4f}: {out}")
+                "reach": reach, "check_loss": best[0], "check_accuracy": best[3],
+                "epoch": best[2], "seed": seed}, out)  # fmt: skip
+    print(f"kept epoch {best[2]} (check loss {best[0]:.4f}, accuracy {best[3]:.3f}): {out}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -301,6 +319,7 @@ def main(argv: list[str] | None = None) -> None:
     f.add_argument("--depth", type=int, default=3)
     f.add_argument("--lr", type=float, default=1e-3)
     f.add_argument("--batch", type=int, default=16)
+    f.add_argument("--crop", type=int, default=64, help="training windows' side (cells; 0: whole)")
     args = parser.parse_args(argv)
     if args.command == "collect":
         try:
@@ -315,7 +334,7 @@ def main(argv: list[str] | None = None) -> None:
             if not folder.is_dir():
                 parser.error(f"--data: {folder} is not a folder of collected maps")
         fit(args.data, args.out, args.epochs, args.seed, args.reach, args.width, args.depth,
-            args.lr, args.batch)  # fmt: skip
+            args.lr, args.batch, args.crop)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -122,6 +122,13 @@ def test_coarse_cells_keep_walls_first_and_the_net_keeps_any_map_size(scripts):
     assert mc.coarsen(fine, 2).tolist() == [[OCCUPIED, FREE, FREE]]
     truth = SimpleNamespace(free_mask=fine == FREE, wall_mask=fine == OCCUPIED)
     assert mc.truth_classes(truth, 2).tolist() == [[1, 0, 0]]
+    y = torch.full((30, 40), -100)
+    y[25, 35] = 1
+    x = torch.arange(3 * 30 * 40).reshape(3, 30, 40)
+    xc, yc = mc.crop(x, y, 8, np.random.default_rng(0))
+    assert (
+        yc.shape == (8, 8) and (yc == 1).sum() == 1 and (xc[:, yc == 1][:, 0] == x[:, 25, 35]).all()
+    )
     net = mc.CompletionNet(width=4, depth=2)
     assert net(torch.zeros(2, 3, 13, 22)).shape == (2, 3, 13, 22)
 
