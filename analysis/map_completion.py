@@ -266,9 +266,10 @@ def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> tuple[floa
 
 
 def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width: int,
-        depth: int, lr: float, size: int, side: int = 0) -> None:  # fmt: skip
+        depth: int, lr: float, size: int, side: int = 0, threads: int = 1) -> None:  # fmt: skip
     from tqdm import tqdm
 
+    torch.set_num_threads(threads)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     train, check, factor = load(data)
@@ -320,6 +321,7 @@ def main(argv: list[str] | None = None) -> None:
     f.add_argument("--lr", type=float, default=1e-3)
     f.add_argument("--batch", type=int, default=16)
     f.add_argument("--crop", type=int, default=64, help="training windows' side (cells; 0: whole)")
+    f.add_argument("--threads", type=int, default=1, help="torch threads")
     args = parser.parse_args(argv)
     if args.command == "collect":
         try:
@@ -334,7 +336,7 @@ def main(argv: list[str] | None = None) -> None:
             if not folder.is_dir():
                 parser.error(f"--data: {folder} is not a folder of collected maps")
         fit(args.data, args.out, args.epochs, args.seed, args.reach, args.width, args.depth,
-            args.lr, args.batch, args.crop)  # fmt: skip
+            args.lr, args.batch, args.crop, args.threads)  # fmt: skip
 
 
 if __name__ == "__main__":
