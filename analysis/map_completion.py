@@ -248,21 +248,37 @@ def batches(plans, reach: float, cell: float, size: int, rng, augment: bool, sid
         yield xb, yb
 
 
-def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> tuple[float, float]:
-    """Mean cross-entropy and accuracy over the scored cells of ``plans``."""
-    loss = right = count = 0.0
+def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> dict[str, float]:
+    """Over the scored cells of ``plans``: the mean cross-entropy (``loss``), the share
+    classed right (``accuracy``), each class's share (``share_free`` is the accuracy of
+    calling every cell free) and the share of each class's cells classed right
+    (``recall_free``, ...)."""
+    loss = 0.0
+    count, right = torch.zeros(len(CLASSES)), torch.zeros(len(CLASSES))
     net.eval()
     with torch.no_grad():
         for xb, yb in batches(plans, reach, cell, 16, np.random.default_rng(0), False):
             logits = net(xb)
             scored = yb != -100
-            n = int(scored.sum())
-            if n:
+            if scored.any():
                 loss += float(nn.functional.cross_entropy(logits, yb, reduction="sum"))
-                right += float((logits.argmax(1) == yb)[scored].sum())
-                count += n
+                truth, hit = yb[scored], (logits.argmax(1) == yb)[scored]
+                count += torch.bincount(truth, minlength=len(CLASSES))
+                right += torch.bincount(truth[hit], minlength=len(CLASSES))
     net.train()
-    return loss / max(count, 1), right / max(count, 1)
+    total = max(float(count.sum()), 1.0)
+    out = {"loss": loss / total, "accuracy": float(right.sum()) / total}
+    for k, name in enumerate(CLASSES):
+        out[f"share_{name}"] = float(count[k]) / total
+        out[f"recall_{name}"] = float(right[k]) / max(float(count[k]), 1.0)
+    return out
+
+
+def report(epoch: int, m: dict[str, float]) -> str:
+    """One line of :func:`evaluate`'s figures."""
+    recall = ", ".join(f"{name} {m[f'recall_{name}']:.3f}" for name in CLASSES)
+    return (f"epoch {epoch}: check loss {m['loss']:.4f}, accuracy {m['accuracy']:.3f} "
+            f"(all free {m['share_free']:.3f}); recall {recall}")  # fmt: skip
 
 
 def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width: int,
@@ -276,9 +292,8 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
     cell = 0.05 * factor
     net = CompletionNet(width, depth)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
-    best = (math.inf, None, 0, 0.0)
-    base = evaluate(net, check, reach, cell)
-    print(f"epoch 0: check loss {base[0]:.4f}, accuracy {base[1]:.3f}", flush=True)
+    best = (math.inf, None, 0, {})
+    print(report(0, evaluate(net, check, reach, cell)), flush=True)
     n_maps = sum(len(m) for m, _ in train)
     for epoch in range(1, epochs + 1):
         bar = tqdm(batches(train, reach, cell, size, rng, True, side), total=-(-n_maps // size),
@@ -289,15 +304,14 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
             loss.backward()
             opt.step()
             bar.set_postfix(loss=f"{loss.item():.3f}")
-        check_loss, acc = evaluate(net, check, reach, cell)
-        print(f"epoch {epoch}: check loss {check_loss:.4f}, accuracy {acc:.3f}", flush=True)
-        if check_loss < best[0]:
-            best = (check_loss, {k: v.clone() for k, v in net.state_dict().items()}, epoch, acc)
+        m = evaluate(net, check, reach, cell)
+        print(report(epoch, m), flush=True)
+        if m["loss"] < best[0]:
+            best = (m["loss"], {k: v.clone() for k, v in net.state_dict().items()}, epoch, m)
     out.parent.mkdir(parents=True, exist_ok=True)
     torch.save({"state_dict": best[1], "width": width, "depth": depth, "factor": factor,
-                "reach": reach, "check_loss": best[0], "check_accuracy": best[3],
-                "epoch": best[2], "seed": seed}, out)  # fmt: skip
-    print(f"kept epoch {best[2]} (check loss {best[0]:.4f}, accuracy {best[3]:.3f}): {out}")
+                "reach": reach, "check": best[3], "epoch": best[2], "seed": seed}, out)  # fmt: skip
+    print(f"kept epoch {best[2]}: {out}")
 
 
 def main(argv: list[str] | None = None) -> None:
