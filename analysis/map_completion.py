@@ -16,8 +16,9 @@ coarse cell is a wall where any of its fine cells is, else free where any is, el
 ``fit`` trains :class:`CompletionNet` with cross-entropy on the unknown cells within
 ``--reach`` m of a known one, each map in one of its eight flips and quarter turns at random
 and cut to a ``--crop`` window around a scored cell, with the plans of every 10th index held
-out as check (whole maps); it prints each epoch's check loss and
-accuracy and keeps the epoch of least check loss. :class:`Completion` then fills a map for
+out as check (whole maps). It prints each epoch's check figures (loss, accuracy against
+calling every cell free, each class's recall) and writes the epoch of least check loss to
+``--out`` as soon as it is made. :class:`Completion` then fills a map for
 ``analysis/predicted_plan_route.py --completion``.
 """
 
@@ -292,7 +293,7 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
     cell = 0.05 * factor
     net = CompletionNet(width, depth)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
-    best = (math.inf, None, 0, {})
+    best = math.inf
     print(report(0, evaluate(net, check, reach, cell)), flush=True)
     n_maps = sum(len(m) for m, _ in train)
     for epoch in range(1, epochs + 1):
@@ -306,12 +307,15 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
             bar.set_postfix(loss=f"{loss.item():.3f}")
         m = evaluate(net, check, reach, cell)
         print(report(epoch, m), flush=True)
-        if m["loss"] < best[0]:
-            best = (m["loss"], {k: v.clone() for k, v in net.state_dict().items()}, epoch, m)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"state_dict": best[1], "width": width, "depth": depth, "factor": factor,
-                "reach": reach, "check": best[3], "epoch": best[2], "seed": seed}, out)  # fmt: skip
-    print(f"kept epoch {best[2]}: {out}")
+        if m["loss"] < best:  # kept at once, so a stopped fit keeps its best epoch
+            best = m["loss"]
+            out.parent.mkdir(parents=True, exist_ok=True)
+            part = out.with_name(out.name + ".part")
+            torch.save({"state_dict": net.state_dict(), "width": width, "depth": depth,
+                        "factor": factor, "reach": reach, "check": m, "epoch": epoch,
+                        "seed": seed}, part)  # fmt: skip
+            part.replace(out)
+            print(f"kept epoch {epoch}: {out}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> None:
