@@ -83,11 +83,12 @@ class PredictedTour(KnownPlan):
     ``min_gain`` (cells) before the episode."""
 
     def setup(self, plan, horizon: float, cover: float, spacing: float, min_gain: int,
-              exact: int = 9, completion=None) -> None:  # fmt: skip
+              exact: int = 9, completion=None, keep: bool = False) -> None:  # fmt: skip
         """``completion`` (a :class:`~map_completion.Completion`), when given, stands in
-        for ``plan``: the unknown cells take its prediction from the map of the moment."""
+        for ``plan``: the unknown cells take its prediction from the map of the moment.
+        With ``keep`` the tour is kept between decisions (:meth:`_first_stop`)."""
         self.truth, self.horizon, self.cover = plan, float(horizon), float(cover)
-        self.completion = completion
+        self.completion, self.keep, self.stops = completion, bool(keep), []
         self.spacing, self.min_gain, self.exact = float(spacing), int(min_gain), int(exact)
         self.lam, self.tour, self.goal_view = 1.0, None, None
         self.views = np.zeros((0, 2), dtype=int)
@@ -118,36 +119,68 @@ class PredictedTour(KnownPlan):
         if worth is None or not worth.any():  # nothing predicted is left to see
             self.goal_view = None
             return FrontierExplorer.candidates(self, ternary, pose)
-        k = self._first_stop(target, worth, dist, (r0, c0))
+        area = (np.count_nonzero(ternary == FREE), np.count_nonzero(plan.free_mask))
+        k = self._first_stop(target, worth, dist, (r0, c0), area, d)
         self.goal_view = k
         goal = (int(self.views[k, 0]), int(self.views[k, 1]))
         return Candidates([goal], np.array([d[k]]), np.array([d[k] / res]),
                           np.array([0.0]), mcp)  # fmt: skip
 
-    def _first_stop(self, target, worth, dist, start) -> int:
+    def _first_stop(self, target, worth, dist, start, area, d) -> int:
         """The first stop of the shortest open tour from ``start`` through a greedy set
-        cover (of ``worth`` viewpoints) of ``cover`` of the ``target`` cells."""
+        cover (of ``worth`` viewpoints) of ``cover`` of the ``target`` cells.
+
+        With ``keep``, the tour covers ``cover`` of the predicted plan's free cells, the
+        known ones counted as seen (``area``: known and predicted free cells), as the
+        known-plan tour does; the last tour's stops that are still worth their trip stay, in
+        their order, and count towards it, and the stops it still needs are inserted where
+        each lengthens the tour least. Over a plan that no longer changes (the whole true
+        plan) the tour is the first one, driven to its end. When no stop is needed the
+        viewpoint of most unknown cells per metre (plus 1 m) is next, as there."""
         from skimage.graph import MCP_Geometric
 
-        vis = self.vis[np.flatnonzero(worth)]
+        pool = np.flatnonzero(worth)
         unseen, total = target.astype(np.float32), target.sum()
-        chosen = []
-        while unseen.sum() > (1.0 - self.cover) * total:
+        if self.keep:
+            where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
+            kept = [where[q] for q in self.stops if q in where and worth[where[q]]]
+            for k in kept:
+                unseen[self.vis[k].indices] = 0.0
+            known, free = area
+            left = total - (self.cover * free - known)  # unseen cells the cover may leave
+        else:
+            kept, left = [], (1.0 - self.cover) * total
+        vis, added = self.vis[pool], []
+        while unseen.sum() > left:
             gain = vis @ unseen
             k = int(np.argmax(gain))
             if gain[k] <= 0:  # the rest is seen from no viewpoint worth its trip
                 break
-            chosen.append(k)
+            added.append(int(pool[k]))
             unseen[vis[k].indices] = 0.0
-        index = np.flatnonzero(worth)[chosen]
+        index = kept + added
+        if not index:
+            self.stops = []
+            gains = np.asarray(self.vis[pool] @ target.astype(np.float32)).reshape(-1)
+            return int(pool[np.argmax(gains / (d[pool] + 1.0))])
         points = [start] + [tuple(self.views[k]) for k in index]
         pair = np.zeros((len(points), len(points)))
         pair[0] = [dist[q] for q in points]
         for i, pt in enumerate(points[1:], start=1):
-            d, _ = MCP_Geometric(self._open(*pt), fully_connected=True).find_costs([pt])
-            pair[i] = [d[q] for q in points]
+            costs, _ = MCP_Geometric(self._open(*pt), fully_connected=True).find_costs([pt])
+            pair[i] = [costs[q] for q in points]
         pair = np.where(np.isfinite(pair), pair, 1e9)
-        order = open_tour(np.maximum(pair, pair.T), exact=self.exact)
+        pair = np.maximum(pair, pair.T)
+        if kept:
+            order = list(range(1, len(kept) + 1))
+            for j in range(len(kept) + 1, len(points)):  # cheapest insertion
+                route = [0, *order]
+                cost = [pair[route[i], j] + (pair[j, route[i + 1]] - pair[route[i], route[i + 1]]
+                         if i + 1 < len(route) else 0.0) for i in range(len(route))]  # fmt: skip
+                order.insert(int(np.argmin(cost)), j)
+        else:
+            order = open_tour(pair, exact=self.exact)
+        self.stops = [tuple(int(v) for v in self.views[index[i - 1]]) for i in order]
         return int(index[order[0] - 1])
 
     def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
@@ -166,15 +199,19 @@ class Optimistic:
 
 #: The route prefix of each predictor, in the page's order.
 PREFIX = {"truth": "", "optimistic": "optimistic, ", "completion": "completion, "}
+#: The route suffix of tours kept between decisions.
+KEPT = ", kept"
 
 
 def run(family: str, count: int, horizons, cover: float, spacing: float, min_gain: int,
-        out=None, done=None, overrides=(), predictors=("truth",), completion=None):  # fmt: skip
+        out=None, done=None, overrides=(), predictors=("truth",), completion=None,
+        keep: bool = False):  # fmt: skip
     """The episodes: on each plan nearest frontier, then a receding tour per predictor and
     horizon: over the true plan (``truth``), over unknown cells taken as free
     (``optimistic``), or over the prediction of ``completion`` (a file of
     ``map_completion.py fit``). Each row is written to ``out`` as soon as it is made, and
-    the ``(route, plan)`` rows of ``done`` are kept, not run again."""
+    the ``(route, plan)`` rows of ``done`` are kept, not run again. With ``keep`` the tours
+    are kept between decisions (routes named ``..., kept``)."""
     from map_completion import Completion
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -192,7 +229,8 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     routes = [("nearest", None, None)]
     for name in predictors:
         model = made[name]()
-        routes += [(f"{PREFIX[name]}horizon={h:g}", h, model) for h in horizons]
+        routes += [(f"{PREFIX[name]}horizon={h:g}{KEPT if keep else ''}", h, model)
+                   for h in horizons]  # fmt: skip
     for i in range(count):
         plan_name = f"gen:{family}/val/{i}"
         for route, horizon, model in routes:
@@ -202,7 +240,8 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
             if horizon is not None:
                 explorer.__class__ = PredictedTour
                 truth = open_source(plan_name).plan.in_frame(explorer.grid)
-                explorer.setup(truth, horizon, cover, spacing, min_gain, completion=model)
+                explorer.setup(truth, horizon, cover, spacing, min_gain, completion=model,
+                               keep=keep)  # fmt: skip
             td = env.reset()
             start = time.perf_counter()
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -217,11 +256,13 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     return pd.DataFrame(rows)
 
 
-def order(route: str) -> tuple[int, float]:
-    """Routes over the true plan first, then the optimistic ones, then the completion's;
-    by horizon."""
-    prefix = route.rsplit("horizon=", 1)[0]
-    return list(PREFIX.values()).index(prefix), float(route.split("=", 1)[1])
+def order(route: str) -> tuple[bool, int, float]:
+    """Tours planned afresh first, then kept ones; over the true plan, then the optimistic
+    ones, then the completion's; by horizon."""
+    kept = route.endswith(KEPT)
+    route = route.removesuffix(KEPT)
+    prefix, horizon = route.rsplit("horizon=", 1)
+    return kept, list(PREFIX.values()).index(prefix), float(horizon)
 
 
 def tour_groups(episodes: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
@@ -268,6 +309,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--cover", type=float, default=0.9)
     parser.add_argument("--spacing", type=float, default=0.25)
     parser.add_argument("--min-gain", type=int, default=20)
+    parser.add_argument("--keep", action="store_true",
+                        help="keep each tour between decisions, adding stops it needs")  # fmt: skip
     parser.add_argument("--predictors", default="truth",
                         help=f"comma-separated, of {', '.join(PREFIX)}")  # fmt: skip
     parser.add_argument("--completion", type=Path, default=None,
@@ -291,7 +334,8 @@ def main(argv: list[str] | None = None) -> None:
                   writes=not args.page_only)  # fmt: skip
     if not args.page_only:
         run(args.family, args.count, horizons, args.cover, args.spacing, args.min_gain,
-            out / "episodes.csv", done, args.set, predictors, args.completion)  # fmt: skip
+            out / "episodes.csv", done, args.set, predictors, args.completion,
+            args.keep)  # fmt: skip
     episodes = pd.read_csv(out / "episodes.csv")
     text = page(episodes, args.family, args.cover, args.spacing, args.min_gain, args.set)
     figure(episodes, args.family, out / "ratios.png", args.set, tour_groups(episodes),
