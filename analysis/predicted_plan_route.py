@@ -265,6 +265,12 @@ def order(route: str) -> tuple[bool, int, float]:
     return kept, list(PREFIX.values()).index(prefix), float(horizon)
 
 
+def label(route: str) -> str:
+    """The route's name with its horizon's unit: ``optimistic, horizon=1 m, kept``."""
+    kept = route.endswith(KEPT)
+    return f"{route.removesuffix(KEPT)} m{KEPT if kept else ''}"
+
+
 def tour_groups(episodes: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
     """Each tour route's rows by plan, in :func:`order`."""
     tours = episodes[episodes["route"] != "nearest"]
@@ -295,7 +301,7 @@ def page(episodes: pd.DataFrame, family: str, cover: float, spacing: float, min_
         r, lo, hi = paired_ratio(t, ref)
         at_c = int(t["success"].sum())
         lines.append(
-            f"| {route} m | {len(t)} | {at_c}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f}) "
+            f"| {label(route)} | {len(t)} | {at_c}/{len(t)} | {r:.3f} ({lo:.3f}–{hi:.3f}) "
             f"| {t['decisions'].mean():.0f} |"
         )
     return "\n".join(lines) + "\n"

@@ -61,8 +61,8 @@ def test_a_receding_tour_of_no_reach_is_nearest_frontier_and_one_over_the_plan_i
     scripts,
 ):
     """Horizon 0 predicts nothing, so every decision is the nearest frontier's, step for
-    step; over the whole true plan (at 2 m) the tour is shorter on the first `rooms` val
-    plan, and both repeat the committed rows."""
+    step; over the whole true plan (at 2 m) the tour, planned afresh or kept, is shorter on
+    the first `rooms` val plan, and each repeats its committed row."""
     ppr = scripts.predicted_plan_route
     rows = ppr.run("rooms", 1, [0.0, np.inf], 0.9, 0.25, 20, overrides=["env.lidar.max_range=2"])
     rows = rows.set_index("route")
@@ -71,11 +71,16 @@ def test_a_receding_tour_of_no_reach_is_nearest_frontier_and_one_over_the_plan_i
     assert rows.loc["horizon=0", "path_m"] == rows.loc["nearest", "path_m"]
     assert rows.loc["horizon=0", "decisions"] == rows.loc["nearest", "decisions"]
     assert rows.loc["horizon=inf", "path_m"] < 0.9 * rows.loc["nearest", "path_m"]
+    kept = ppr.run("rooms", 1, [np.inf], 0.9, 0.25, 20, overrides=["env.lidar.max_range=2"],
+                   keep=True).set_index("route")  # fmt: skip
+    assert list(kept.index) == ["nearest", "horizon=inf, kept"]
+    assert kept.loc["horizon=inf, kept", "path_m"] < 0.9 * rows.loc["nearest", "path_m"]
     done = ROOT / "analysis/results/explorer/predicted_plan_route_range2/rooms/episodes.csv"
     done = pd.read_csv(done)
     done = done[done["floorplan"] == "gen:rooms/val/0"].set_index("route")
     for route in ("nearest", "horizon=inf"):
         assert rows.loc[route, "path_m"] == done.loc[route, "path_m"], route
+    assert kept.loc["horizon=inf, kept", "path_m"] == done.loc["horizon=inf, kept", "path_m"]
 
 
 def test_the_page_orders_routes_by_predictor_then_reach(scripts, tmp_path):
@@ -84,12 +89,15 @@ def test_the_page_orders_routes_by_predictor_then_reach(scripts, tmp_path):
             ("horizon=inf", "a", 1, 8.0, 5), ("horizon=inf", "b", 1, 16.0, 7),
             ("horizon=2", "a", 1, 9.0, 6), ("horizon=2", "b", 1, 20.0, 8),
             ("completion, horizon=2", "a", 1, 12.0, 9),
-            ("completion, horizon=2", "b", 0, 0.0, 9)]  # fmt: skip
+            ("completion, horizon=2", "b", 0, 0.0, 9),
+            ("optimistic, horizon=1, kept", "a", 1, 10.0, 4),
+            ("optimistic, horizon=1, kept", "b", 1, 20.0, 4)]  # fmt: skip
     episodes = pd.DataFrame(rows, columns=["route", "floorplan", "success", "path_m", "decisions"])
     text = ppr.page(episodes, "rooms", 0.9, 0.25, 20)
     table = [line for line in text.splitlines() if line.startswith("| ")][2:]
     assert [line.split(" |")[0] for line in table] == [
-        "| horizon=2 m", "| horizon=inf m", "| completion, horizon=2 m"
+        "| horizon=2 m", "| horizon=inf m", "| completion, horizon=2 m",
+        "| optimistic, horizon=1 m, kept",
     ]  # fmt: skip
     assert "| horizon=inf m | 2 | 2/2 | 0.800 (0.800–0.800) | 6 |" in text
     assert "| completion, horizon=2 m | 2 | 1/2 |" in text
