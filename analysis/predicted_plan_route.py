@@ -229,7 +229,10 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     routes = [("nearest", None, None)]
     for name in predictors:
         model = made[name]()
-        routes += [(f"{PREFIX[name]}horizon={h:g}{KEPT if keep else ''}", h, model)
+        prefix = PREFIX[name]
+        if name == "completion":  # the file's name tells one fit from another
+            prefix = f"completion {Path(completion).stem}, "
+        routes += [(f"{prefix}horizon={h:g}{KEPT if keep else ''}", h, model)
                    for h in horizons]  # fmt: skip
     for i in range(count):
         plan_name = f"gen:{family}/val/{i}"
@@ -262,7 +265,8 @@ def order(route: str) -> tuple[bool, int, float]:
     kept = route.endswith(KEPT)
     route = route.removesuffix(KEPT)
     prefix, horizon = route.rsplit("horizon=", 1)
-    return kept, list(PREFIX.values()).index(prefix), float(horizon)
+    kind = 2 if prefix.startswith("completion") else list(PREFIX.values()).index(prefix)
+    return kept, kind, float(horizon)
 
 
 def label(route: str) -> str:
@@ -320,7 +324,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--predictors", default="truth",
                         help=f"comma-separated, of {', '.join(PREFIX)}")  # fmt: skip
     parser.add_argument("--completion", type=Path, default=None,
-                        help="the completion predictor's file (map_completion.py fit)")  # fmt: skip
+                        help="the completion predictor's file (map_completion.py fit); its "
+                        "routes are named by the file's stem")  # fmt: skip
     add_set_arg(parser)
     add_output_args(parser)
     args = parser.parse_args(argv)

@@ -144,7 +144,8 @@ def test_coarse_cells_keep_walls_first_and_the_net_keeps_any_map_size(scripts):
 def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
     """Fitted to maps of walled boxes, each known up to a random column, the completion
     predicts the unknown inside as free and the border as wall on a box it has not seen;
-    the saved file loads as a :class:`Completion` that fills a fine map."""
+    the saved file loads as a :class:`Completion` that fills a fine map, and a kept tour
+    over its prediction maps a `rooms` val plan."""
     mc = scripts.map_completion
     rng = np.random.default_rng(0)
     for i in range(12):
@@ -167,6 +168,13 @@ def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
     assert right > 0.9, right
     plan = completion(ternary)
     assert plan.free_mask.shape == ternary.shape and plan.free_mask[18, 30]
+    rows = scripts.predicted_plan_route.run(
+        "rooms", 1, [1.0], 0.9, 0.25, 20, overrides=["env.lidar.max_range=2"],
+        predictors=("completion",), completion=out, keep=True,
+    ).set_index("route")  # fmt: skip
+    assert list(rows.index) == ["nearest", "completion completion, horizon=1, kept"]
+    assert rows["success"].all()  # a tour over its prediction maps the plan to C
+    assert rows["decisions"].iloc[1] < rows["decisions"].iloc[0]  # one per tour stop
 
 
 def test_the_compiled_visibility_is_the_ray_by_ray_one(monkeypatch):
