@@ -240,15 +240,16 @@ class KnownPlan(Scripted):
         return float(self.gains(ternary, [self.goal_view])[0]) < self.min_gain
 
 
-def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, out=None,
-        done=None, overrides=()):  # fmt: skip
-    """The episodes: on each plan nearest frontier, then a greedy route per ``lams`` and a
-    tour per ``covers``; each row is written to ``out`` as soon as it is made, and the
-    ``(route, plan)`` rows of ``done`` are kept, not run again. ``overrides`` change the
-    benchmark's config (``env.lidar.max_range=2``)."""
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
+def episodes(family: str, count: int, routes, prepare, overrides=(), out=None,
+             done=None) -> pd.DataFrame:  # fmt: skip
+    """On each of the first ``count`` val plans, one episode a route of ``routes`` (``(name,
+    args)``; ``args`` is ``None`` for nearest frontier): ``prepare(explorer, plan, td,
+    args)`` makes the nearest-frontier explorer the route's after the env's reset. Each row
+    is written to ``out`` as soon as it is made, and the ``(route, plan)`` rows of ``done``
+    are kept, not run again. ``overrides`` change the benchmark's config."""
+    import time
 
-    from mapexplore.floorplan.sources import open_source
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     torch.set_num_threads(1)
     cfg, params = config(overrides)
@@ -256,29 +257,44 @@ def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, ou
     have = {(str(r["route"]), r["floorplan"]) for r in rows}
     for i in range(count):
         plan_name = f"gen:{family}/val/{i}"
-        plan_routes = [("nearest", None, None)]
-        plan_routes += [(f"lam={lam:g}", lam, None) for lam in lams]
-        plan_routes += [(f"tour={c:g}", 1.0, c) for c in covers]  # greedy after the tour
-        for route, lam, cover in plan_routes:
+        for route, args in routes:
             if (route, plan_name) in have:
                 continue
             env, explorer, steps = make(cfg, params, plan_name)
-            if lam is not None:
-                explorer.__class__ = KnownPlan
-                explorer.setup(open_source(plan_name).plan.in_frame(explorer.grid), lam,
-                               spacing, min_gain)  # fmt: skip
             td = env.reset()
-            if cover is not None:
-                explorer.plan_tour(td.get("slam_pose")[:2].tolist(), cover)
+            if args is not None:
+                prepare(explorer, plan_name, td, args)
+            start = time.perf_counter()
             with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
                 explorer.reset()
                 success, path = drive(env, explorer, td, steps)
             rows.append({"route": route, "floorplan": plan_name, "success": int(success),
-                         "path_m": round(path, 4), "decisions": explorer.decisions})  # fmt: skip
+                         "path_m": round(path, 4), "decisions": explorer.decisions,
+                         "wall_s": round(time.perf_counter() - start, 1)})  # fmt: skip
             print(rows[-1], flush=True)
             if out is not None:
                 pd.DataFrame(rows).to_csv(out, index=False)
     return pd.DataFrame(rows)
+
+
+def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, out=None,
+        done=None, overrides=()):  # fmt: skip
+    """The episodes (:func:`episodes`): on each plan nearest frontier, then a greedy route
+    per ``lams`` and a tour per ``covers`` (greedy after the tour)."""
+    from mapexplore.floorplan.sources import open_source
+
+    def prepare(explorer, plan_name, td, args) -> None:
+        lam, cover = args
+        explorer.__class__ = KnownPlan
+        explorer.setup(open_source(plan_name).plan.in_frame(explorer.grid), lam, spacing,
+                       min_gain)  # fmt: skip
+        if cover is not None:
+            explorer.plan_tour(td.get("slam_pose")[:2].tolist(), cover)
+
+    routes = [("nearest", None)]
+    routes += [(f"lam={lam:g}", (lam, None)) for lam in lams]
+    routes += [(f"tour={c:g}", (1.0, c)) for c in covers]
+    return episodes(family, count, routes, prepare, overrides, out, done)
 
 
 def shortest(episodes: pd.DataFrame) -> pd.DataFrame:

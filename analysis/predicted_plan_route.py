@@ -35,19 +35,17 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
-import torch
 from scipy import ndimage
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hand_scores import paired_ratio
-from known_plan_route import KnownPlan, figure, open_tour, visibility
-from rollout_bound import add_output_args, add_set_arg, config, drive, hold_protocol, make, output
+from known_plan_route import KnownPlan, episodes, figure, open_tour, visibility
+from rollout_bound import add_output_args, add_set_arg, hold_protocol, output
 
 from mapexplore.agents.frontier import Candidates, FrontierExplorer, traversal_costs
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
@@ -213,50 +211,29 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     the ``(route, plan)`` rows of ``done`` are kept, not run again. With ``keep`` the tours
     are kept between decisions (routes named ``..., kept``)."""
     from map_completion import Completion
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from mapexplore.floorplan.sources import open_source
 
-    torch.set_num_threads(1)
-    cfg, params = config(overrides)
-    rows = [] if done is None else done.to_dict("records")
-    have = {(str(r["route"]), r["floorplan"]) for r in rows}
+    def prepare(explorer, plan_name, td, args) -> None:
+        horizon, model = args
+        explorer.__class__ = PredictedTour
+        truth = open_source(plan_name).plan.in_frame(explorer.grid)
+        explorer.setup(truth, horizon, cover, spacing, min_gain, completion=model, keep=keep)
+
     made = {
         "truth": lambda: None,
         "optimistic": Optimistic,
         "completion": lambda: Completion(completion),
     }
-    routes = [("nearest", None, None)]
+    routes = [("nearest", None)]
     for name in predictors:
         model = made[name]()
         prefix = PREFIX[name]
         if name == "completion":  # the file's name tells one fit from another
             prefix = f"completion {Path(completion).stem}, "
-        routes += [(f"{prefix}horizon={h:g}{KEPT if keep else ''}", h, model)
+        routes += [(f"{prefix}horizon={h:g}{KEPT if keep else ''}", (h, model))
                    for h in horizons]  # fmt: skip
-    for i in range(count):
-        plan_name = f"gen:{family}/val/{i}"
-        for route, horizon, model in routes:
-            if (route, plan_name) in have:
-                continue
-            env, explorer, steps = make(cfg, params, plan_name)
-            if horizon is not None:
-                explorer.__class__ = PredictedTour
-                truth = open_source(plan_name).plan.in_frame(explorer.grid)
-                explorer.setup(truth, horizon, cover, spacing, min_gain, completion=model,
-                               keep=keep)  # fmt: skip
-            td = env.reset()
-            start = time.perf_counter()
-            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-                explorer.reset()
-                success, path = drive(env, explorer, td, steps)
-            rows.append({"route": route, "floorplan": plan_name, "success": int(success),
-                         "path_m": round(path, 4), "decisions": explorer.decisions,
-                         "wall_s": round(time.perf_counter() - start, 1)})  # fmt: skip
-            print(rows[-1], flush=True)
-            if out is not None:
-                pd.DataFrame(rows).to_csv(out, index=False)
-    return pd.DataFrame(rows)
+    return episodes(family, count, routes, prepare, overrides, out, done)
 
 
 def order(route: str) -> tuple[bool, int, float]:
