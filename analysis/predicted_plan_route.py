@@ -88,8 +88,7 @@ class PredictedTour(KnownPlan):
         self.truth, self.horizon, self.cover = plan, float(horizon), float(cover)
         self.completion, self.keep, self.stops = completion, bool(keep), []
         self.spacing, self.min_gain, self.exact = float(spacing), int(min_gain), int(exact)
-        self.lam, self.tour, self.goal_view = 1.0, None, None
-        self.views = np.zeros((0, 2), dtype=int)
+        self.goal_view = None
 
     def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
         from skimage.graph import MCP_Geometric
