@@ -36,6 +36,9 @@ import torch
 from scipy import ndimage
 from torch import nn
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from rollout_bound import add_set_arg, config, drive, make
+
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
 
 #: The truth's classes, and the coarse map's channels (one-hot of free, wall, unknown).
@@ -141,9 +144,6 @@ def collect(family: str, plans: range, every: int, cell: float, out: Path,
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from mapexplore.floorplan.sources import open_source
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from rollout_bound import config, drive, make
 
     torch.set_num_threads(1)
     cfg, params = config(overrides)
@@ -327,7 +327,7 @@ def main(argv: list[str] | None = None) -> None:
     c.add_argument("--every", type=int, default=25, help="control steps between maps")
     c.add_argument("--cell", type=float, default=0.1, help="the kept maps' cell (m)")
     c.add_argument("--out", type=Path, required=True)
-    c.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    add_set_arg(c)
     f = sub.add_parser("fit", help="train the completion network on collected maps")
     f.add_argument("--data", type=Path, nargs="+", required=True, help="collected folders")
     f.add_argument("--out", type=Path, required=True)
