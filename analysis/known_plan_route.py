@@ -32,11 +32,9 @@ bootstrap 95 % intervals).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
-import numba
 import numpy as np
 import pandas as pd
 import torch
@@ -54,107 +52,12 @@ from rollout_bound import (
     output,
 )
 
-from mapexplore.agents.frontier import Candidates, FrontierExplorer, traversal_costs
+from mapexplore.agents.frontier import Candidates, traversal_costs
+from mapexplore.agents.tour import Viewpoints, open_tour, visibility
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
 
 
-def visibility(plan, spacing: float, margin: float, sensor_range: float, rays: int = 360,
-               where: np.ndarray | None = None):  # fmt: skip
-    """Viewpoint cells ``(n, 2)`` on a lattice of ``spacing`` m with clearance ``margin``
-    (and within the mask ``where`` when given), and a sparse ``(n, cells)`` matrix of the
-    free cells each sees within ``sensor_range`` (rays stop at the first wall cell)."""
-    from scipy import sparse
-
-    res, free, wall = plan.grid.resolution, plan.free_mask, plan.wall_mask
-    h, w = free.shape
-    step = max(1, round(spacing / res))
-    ok = free & (plan.clearance >= margin)
-    if where is not None:
-        ok &= where
-    rows, cols = np.nonzero(ok)
-    keep = (rows % step == 0) & (cols % step == 0)
-    views = np.stack([rows[keep], cols[keep]], axis=1)
-    angles = np.linspace(0.0, 2 * math.pi, rays, endpoint=False)
-    radii = np.arange(0.0, sensor_range, res / 2) / res  # in cells
-    dr = np.sin(angles)[:, None] * radii[None, :]
-    dc = np.cos(angles)[:, None] * radii[None, :]
-    views = views.astype(np.int64)
-    counts = np.zeros(len(views), dtype=np.int64)
-    _cast(views, dr, dc, free, wall, counts, np.zeros(0, dtype=np.int64))
-    indptr = np.concatenate([[0], np.cumsum(counts)])
-    cells = np.zeros(indptr[-1], dtype=np.int64)
-    _cast(views, dr, dc, free, wall, counts, cells)
-    vis = sparse.csr_matrix(
-        (np.ones(len(cells), dtype=np.float32), cells, indptr), shape=(len(views), h * w)
-    )
-    vis.sort_indices()
-    return views, vis
-
-
-@numba.njit(cache=True, nogil=True)
-def _cast(views, dr, dc, free, wall, counts, cells) -> None:
-    """The free cells each viewpoint sees along the rays ``(dr, dc)`` (cell offsets, ray by
-    sample), each cell once, up to the first wall cell of a ray: counted into ``counts``
-    when ``cells`` is empty, else written there (viewpoint after viewpoint)."""
-    h, w = free.shape
-    stamp = np.full(h * w, -1, dtype=np.int64)
-    at = 0
-    for i in range(len(views)):
-        r0, c0, n = views[i, 0], views[i, 1], 0
-        for a in range(dr.shape[0]):
-            for k in range(dr.shape[1]):
-                r = min(max(int(np.rint(r0 + dr[a, k])), 0), h - 1)
-                c = min(max(int(np.rint(c0 + dc[a, k])), 0), w - 1)
-                if wall[r, c]:
-                    break
-                if free[r, c] and stamp[r * w + c] != i:
-                    stamp[r * w + c] = i
-                    if len(cells):
-                        cells[at] = r * w + c
-                        at += 1
-                    n += 1
-        counts[i] = n
-
-
-def open_tour(dist: np.ndarray, exact: int = 13) -> list[int]:
-    """The shortest path from point 0 through every other point of the distance matrix
-    ``dist`` (Held-Karp; nearest neighbour then 2-opt beyond ``exact`` stops), without 0."""
-    n = len(dist)
-    if n <= 1:
-        return []
-    if n <= exact + 1:
-        best = {(1 << (j - 1), j): (dist[0, j], [j]) for j in range(1, n)}
-        for _ in range(2, n):
-            nxt = {}
-            for (mask, j), (cost, path) in best.items():
-                for m in range(1, n):
-                    if mask & (1 << (m - 1)):
-                        continue
-                    key, c = (mask | (1 << (m - 1)), m), cost + dist[j, m]
-                    if key not in nxt or c < nxt[key][0]:
-                        nxt[key] = (c, [*path, m])
-            best = nxt
-        return min(best.values())[1]
-    tour, left = [0], set(range(1, n))
-    while left:
-        tour.append(min(left, key=lambda m: dist[tour[-1], m]))
-        left.discard(tour[-1])
-    better = True
-    while better:
-        better = False
-        for i in range(1, n - 1):
-            for j in range(i + 1, n):
-                a, b, c = tour[i - 1], tour[i], tour[j]
-                d = tour[j + 1] if j + 1 < n else None
-                old = dist[a, b] + (dist[c, d] if d is not None else 0.0)
-                new = dist[a, c] + (dist[b, d] if d is not None else 0.0)
-                if new < old - 1e-9:
-                    tour[i : j + 1] = tour[i : j + 1][::-1]
-                    better = True
-    return tour[1:]
-
-
-class KnownPlan(Scripted):
+class KnownPlan(Viewpoints, Scripted):
     """The known-plan explorer (module docstring): set ``plan``, ``lam``, ``spacing`` and
     ``min_gain`` (cells) before the episode."""
 
@@ -191,17 +94,6 @@ class KnownPlan(Scripted):
         dist = np.where(np.isfinite(dist), dist, 1e9)
         self.tour = [chosen[i - 1] for i in open_tour(np.maximum(dist, dist.T))]
 
-    def _open(self, r0: int, c0: int) -> np.ndarray:
-        cost, rad = self.cost.copy(), 3  # let the robot leave the inflated band it may be in
-        near = cost[r0 - rad : r0 + rad + 1, c0 - rad : c0 + rad + 1]
-        near[~np.isfinite(near)] = 1.0 + self.params.wall_cost
-        return cost
-
-    def gains(self, ternary: np.ndarray, views=slice(None)) -> np.ndarray:
-        """The unknown cells each viewpoint (of ``views``) would see."""
-        unknown = (ternary.reshape(-1) == UNKNOWN).astype(np.float32)
-        return np.asarray(self.vis[views] @ unknown).reshape(-1)
-
     def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
         from skimage.graph import MCP_Geometric
 
@@ -229,15 +121,6 @@ class KnownPlan(Scripted):
         goal = (int(self.views[k, 0]), int(self.views[k, 1]))
         return Candidates([goal], np.array([d[k]]), np.array([d[k] / self.grid.resolution]),
                           np.array([gain[k]]), mcp)  # fmt: skip
-
-    def choose(self, cands: Candidates) -> int:
-        self.decisions += 1
-        return 0
-
-    def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
-        if FrontierExplorer.due(self, ternary, pose, seen=False):
-            return True
-        return float(self.gains(ternary, [self.goal_view])[0]) < self.min_gain
 
 
 def episodes(family: str, count: int, routes, prepare, overrides=(), out=None,

@@ -18,8 +18,9 @@ coarse cell is a wall where any of its fine cells is, else free where any is, el
 and cut to a ``--crop`` window around a scored cell, with the plans of every 10th index held
 out as check (whole maps). It prints each epoch's check figures (loss, accuracy against
 calling every cell free, each class's recall) and writes the epoch of least check loss to
-``--out`` as soon as it is made. :class:`Completion` then fills a map for
-``analysis/predicted_plan_route.py --completion``.
+``--out`` as soon as it is made. The network and its loader for the tours
+(:class:`~mapexplore.agents.completion.Completion`: ``algo=completion_tour`` and
+``analysis/predicted_plan_route.py --completion``) are in ``mapexplore/agents/completion.py``.
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ import math
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import torch
@@ -39,26 +39,8 @@ from torch import nn
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rollout_bound import add_set_arg, config, drive, make
 
+from mapexplore.agents.completion import CLASSES, CompletionNet, coarsen, one_hot
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
-
-#: The truth's classes, and the coarse map's channels (one-hot of free, wall, unknown).
-CLASSES = ("free", "wall", "outside")
-
-
-def coarsen(ternary: np.ndarray, factor: int) -> np.ndarray:
-    """The ternary map on cells ``factor`` times as large: wall where any fine cell is a
-    wall, else free where any is free, else unknown."""
-    h, w = ternary.shape
-    hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
-    pad = np.full((hp, wp), UNKNOWN, dtype=np.int8)
-    pad[:h, :w] = ternary
-    blocks = pad.reshape(hp // factor, factor, wp // factor, factor)
-    wall = (blocks == OCCUPIED).any(axis=(1, 3))
-    free = (blocks == FREE).any(axis=(1, 3))
-    out = np.full(wall.shape, UNKNOWN, dtype=np.int8)
-    out[free] = FREE
-    out[wall] = OCCUPIED
-    return out
 
 
 def truth_classes(plan, factor: int) -> np.ndarray:
@@ -68,73 +50,6 @@ def truth_classes(plan, factor: int) -> np.ndarray:
     ternary[plan.wall_mask] = OCCUPIED
     coarse = coarsen(ternary, factor)
     return np.select([coarse == FREE, coarse == OCCUPIED], [0, 1], 2).astype(np.int8)
-
-
-def one_hot(coarse: np.ndarray) -> torch.Tensor:
-    """The network's input ``(3, h, w)``: free, wall and unknown channels."""
-    t = torch.as_tensor(coarse)
-    return torch.stack([t == FREE, t == OCCUPIED, t == UNKNOWN]).float()
-
-
-class CompletionNet(nn.Module):
-    """A U-Net of ``depth`` levels, ``width`` channels at the top, doubling a level: three
-    input channels (:func:`one_hot`) to three class logits a cell."""
-
-    def __init__(self, width: int = 16, depth: int = 3) -> None:
-        super().__init__()
-        self.width, self.depth = int(width), int(depth)
-
-        def block(c_in: int, c_out: int) -> nn.Sequential:
-            return nn.Sequential(
-                nn.Conv2d(c_in, c_out, 3, padding=1), nn.ReLU(),
-                nn.Conv2d(c_out, c_out, 3, padding=1), nn.ReLU(),
-            )  # fmt: skip
-
-        chans = [width * 2**i for i in range(depth + 1)]
-        self.down = nn.ModuleList([block(3, chans[0])])
-        self.down.extend(block(chans[i], chans[i + 1]) for i in range(depth))
-        self.up = nn.ModuleList(
-            nn.ConvTranspose2d(chans[i + 1], chans[i], 2, stride=2) for i in range(depth)
-        )
-        self.merge = nn.ModuleList(block(2 * chans[i], chans[i]) for i in range(depth))
-        self.head = nn.Conv2d(chans[0], len(CLASSES), 1)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        h, w = x.shape[-2:]
-        m = 2**self.depth
-        x = nn.functional.pad(x, (0, -w % m, 0, -h % m), value=0.0)
-        skips = []
-        for i, block in enumerate(self.down):
-            x = block(x if i == 0 else nn.functional.max_pool2d(x, 2))
-            skips.append(x)
-        for i in reversed(range(self.depth)):
-            x = self.merge[i](torch.cat([self.up[i](x), skips[i]], dim=1))
-        return self.head(x)[..., :h, :w]
-
-
-class Completion:
-    """A trained :class:`CompletionNet` (from ``fit``'s file) as the truth a predicted plan
-    takes its unknown cells from: :meth:`__call__` returns a plan-like namespace
-    (``free_mask``, ``wall_mask``) on the map's own cells."""
-
-    def __init__(self, path: str | Path) -> None:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-        self.factor = int(blob["factor"])
-        self.net = CompletionNet(int(blob["width"]), int(blob["depth"]))
-        self.net.load_state_dict(blob["state_dict"])
-        self.net.eval()
-
-    def classes(self, ternary: np.ndarray) -> np.ndarray:
-        """The most likely class of each fine cell of ``ternary``."""
-        with torch.no_grad():
-            logits = self.net(one_hot(coarsen(ternary, self.factor))[None])[0]
-        best = logits.argmax(0).numpy()
-        fine = np.repeat(np.repeat(best, self.factor, axis=0), self.factor, axis=1)
-        return fine[: ternary.shape[0], : ternary.shape[1]]
-
-    def __call__(self, ternary: np.ndarray) -> SimpleNamespace:
-        best = self.classes(ternary)
-        return SimpleNamespace(free_mask=best == 0, wall_mask=best == 1)
 
 
 # ---------------------------------------------------------------------------- collect

@@ -33,165 +33,33 @@ Writes ``episodes.csv`` (one row per route and plan: success, path, decisions, s
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
-import numpy as np
 import pandas as pd
-from scipy import ndimage
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hand_scores import paired_ratio
-from known_plan_route import KnownPlan, episodes, figure, open_tour, visibility
-from rollout_bound import add_output_args, add_set_arg, hold_protocol, output
+from known_plan_route import episodes, figure
+from rollout_bound import Scripted, add_output_args, add_set_arg, hold_protocol, output
 
-from mapexplore.agents.frontier import Candidates, FrontierExplorer, traversal_costs
-from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
-
-
-def predicted(ternary: np.ndarray, truth, horizon: float, grid):
-    """The plan an explorer would plan over: the map's known cells, and its unknown cells
-    within ``horizon`` m of a known one as ``truth`` (a plan in the map's frame) has them.
-    Returns a plan-like namespace (``grid``, ``free_mask``, ``wall_mask``, ``clearance``)
-    and its ternary."""
-    resolution = grid.resolution
-    known = ternary != UNKNOWN
-    if math.isinf(horizon):
-        near = ~known
-    else:
-        near = ~known & (ndimage.distance_transform_edt(~known) * resolution <= horizon)
-    free = (ternary == FREE) | (near & truth.free_mask)
-    wall = (ternary == OCCUPIED) | (near & truth.wall_mask)
-    plan = SimpleNamespace(
-        grid=grid,
-        free_mask=free,
-        wall_mask=wall,
-        clearance=ndimage.distance_transform_edt(~wall) * resolution,
-    )
-    out = np.full(ternary.shape, UNKNOWN, dtype=np.int8)
-    out[free], out[wall] = FREE, OCCUPIED
-    return plan, out
+from mapexplore.agents.completion import Completion, Optimistic
+from mapexplore.agents.tour import TourChoice
 
 
-class PredictedTour(KnownPlan):
-    """The receding tour over the predicted plan (module docstring): ``setup`` with the true
-    plan in the map's frame, the horizon (m), the cover, the viewpoint spacing (m) and
-    ``min_gain`` (cells) before the episode."""
+class PredictedTour(TourChoice, Scripted):
+    """The receding tour (:class:`~mapexplore.agents.tour.TourChoice`) of the scripts'
+    explorer: ``setup`` with the true plan in the map's frame, the horizon (m), the cover,
+    the viewpoint spacing (m) and ``min_gain`` (cells) before the episode."""
 
     def setup(self, plan, horizon: float, cover: float, spacing: float, min_gain: int,
               exact: int = 9, completion=None, keep: bool = False) -> None:  # fmt: skip
-        """``completion`` (a :class:`~map_completion.Completion`), when given, stands in
-        for ``plan``: the unknown cells take its prediction from the map of the moment.
-        With ``keep`` the tour is kept between decisions (:meth:`_first_stop`)."""
-        self.truth, self.horizon, self.cover = plan, float(horizon), float(cover)
-        self.completion, self.keep, self.stops = completion, bool(keep), []
-        self.spacing, self.min_gain, self.exact = float(spacing), int(min_gain), int(exact)
-        self.goal_view = None
-
-    def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
-        from skimage.graph import MCP_Geometric
-
-        p, res = self.params, self.grid.resolution
-        truth = self.truth if self.completion is None else self.completion(ternary)
-        plan, pred = predicted(ternary, truth, self.horizon, self.grid)
-        unknown = ternary == UNKNOWN
-        worth = None
-        hidden = plan.free_mask & unknown
-        if np.count_nonzero(hidden) >= self.min_gain:
-            margin = self.robot_radius + p.inflation_margin
-            # a viewpoint beyond the lidar's range of every hidden cell would show none
-            near = ndimage.distance_transform_edt(~hidden) * res <= self.sensor_range + res
-            self.views, self.vis = visibility(plan, self.spacing, margin + 0.02,
-                                              self.sensor_range, where=near)  # fmt: skip
-            self.cost, _ = traversal_costs(pred, res, margin, p.wall_clearance, p.wall_cost)
-            r0, c0 = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
-            mcp = MCP_Geometric(self._open(r0, c0), fully_connected=True)
-            dist, _ = mcp.find_costs([(r0, c0)])
-            d = dist[self.views[:, 0], self.views[:, 1]] * res
-            target = (self.vis.sum(axis=0).A1 > 0) & unknown.reshape(-1)
-            worth = (self.vis @ target.astype(np.float32) >= self.min_gain) & np.isfinite(d)
-            worth &= ~self._blacklisted(self._xy(self.views[:, 0], self.views[:, 1]))
-        if worth is None or not worth.any():  # nothing predicted is left to see
-            self.goal_view = None
-            return FrontierExplorer.candidates(self, ternary, pose)
-        area = (np.count_nonzero(ternary == FREE), np.count_nonzero(plan.free_mask))
-        k = self._first_stop(target, worth, dist, (r0, c0), area, d)
-        self.goal_view = k
-        goal = (int(self.views[k, 0]), int(self.views[k, 1]))
-        return Candidates([goal], np.array([d[k]]), np.array([d[k] / res]),
-                          np.array([0.0]), mcp)  # fmt: skip
-
-    def _first_stop(self, target, worth, dist, start, area, d) -> int:
-        """The first stop of the shortest open tour from ``start`` through a greedy set
-        cover (of ``worth`` viewpoints) of ``cover`` of the ``target`` cells.
-
-        With ``keep``, the tour covers ``cover`` of the predicted plan's free cells, the
-        known ones counted as seen (``area``: known and predicted free cells), as the
-        known-plan tour does; the last tour's stops that are still worth their trip stay, in
-        their order, and count towards it, and the stops it still needs are inserted where
-        each lengthens the tour least. Over a plan that no longer changes (the whole true
-        plan) the tour is the first one, driven to its end. When no stop is needed the
-        viewpoint of most unknown cells per metre (plus 1 m) is next, as there."""
-        from skimage.graph import MCP_Geometric
-
-        pool = np.flatnonzero(worth)
-        unseen, total = target.astype(np.float32), target.sum()
-        if self.keep:
-            where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
-            kept = [where[q] for q in self.stops if q in where and worth[where[q]]]
-            for k in kept:
-                unseen[self.vis[k].indices] = 0.0
-            known, free = area
-            left = total - (self.cover * free - known)  # unseen cells the cover may leave
-        else:
-            kept, left = [], (1.0 - self.cover) * total
-        vis, added = self.vis[pool], []
-        while unseen.sum() > left:
-            gain = vis @ unseen
-            k = int(np.argmax(gain))
-            if gain[k] <= 0:  # the rest is seen from no viewpoint worth its trip
-                break
-            added.append(int(pool[k]))
-            unseen[vis[k].indices] = 0.0
-        index = kept + added
-        if not index:
-            self.stops = []
-            gains = np.asarray(self.vis[pool] @ target.astype(np.float32)).reshape(-1)
-            return int(pool[np.argmax(gains / (d[pool] + 1.0))])
-        points = [start] + [tuple(self.views[k]) for k in index]
-        pair = np.zeros((len(points), len(points)))
-        pair[0] = [dist[q] for q in points]
-        for i, pt in enumerate(points[1:], start=1):
-            costs, _ = MCP_Geometric(self._open(*pt), fully_connected=True).find_costs([pt])
-            pair[i] = [costs[q] for q in points]
-        pair = np.where(np.isfinite(pair), pair, 1e9)
-        pair = np.maximum(pair, pair.T)
-        if kept:
-            order = list(range(1, len(kept) + 1))
-            for j in range(len(kept) + 1, len(points)):  # cheapest insertion
-                route = [0, *order]
-                cost = [pair[route[i], j] + (pair[j, route[i + 1]] - pair[route[i], route[i + 1]]
-                         if i + 1 < len(route) else 0.0) for i in range(len(route))]  # fmt: skip
-                order.insert(int(np.argmin(cost)), j)
-        else:
-            order = open_tour(pair, exact=self.exact)
-        self.stops = [tuple(int(v) for v in self.views[index[i - 1]]) for i in order]
-        return int(index[order[0] - 1])
-
-    def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
-        if self.goal_view is None:  # driving to a frontier
-            return FrontierExplorer.due(self, ternary, pose, seen=True)
-        return KnownPlan.due(self, ternary, pose, seen)
-
-
-class Optimistic:
-    """The predictor that knows nothing: every unknown cell is free."""
-
-    def __call__(self, ternary: np.ndarray) -> SimpleNamespace:
-        return SimpleNamespace(free_mask=np.ones(ternary.shape, dtype=bool),
-                               wall_mask=np.zeros(ternary.shape, dtype=bool))  # fmt: skip
+        """``completion`` (a :class:`~mapexplore.agents.completion.Completion` or another
+        predictor), when given, stands in for ``plan``: the unknown cells take its
+        prediction from the map of the moment. With ``keep`` the tour is kept between
+        decisions."""
+        predictor = completion if completion is not None else (lambda ternary: plan)
+        TourChoice.setup(self, predictor, horizon, cover, spacing, min_gain, exact, keep)
 
 
 #: The route prefix of each predictor, in the page's order.
@@ -209,8 +77,6 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
     ``map_completion.py fit``). Each row is written to ``out`` as soon as it is made, and
     the ``(route, plan)`` rows of ``done`` are kept, not run again. With ``keep`` the tours
     are kept between decisions (routes named ``..., kept``)."""
-    from map_completion import Completion
-
     from mapexplore.floorplan.sources import open_source
 
     def prepare(explorer, plan_name, td, args) -> None:

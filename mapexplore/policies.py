@@ -108,8 +108,38 @@ class WallFollowerSource:
         return env, ScriptedPolicy(avoider)
 
 
+class TourSource:
+    """The tour explorer of ``conf/algo/completion_tour.yaml`` over its map completion
+    (``algo.completion``, loaded once), built for each env's plan."""
+
+    def __init__(self) -> None:
+        self.predictor, self.loaded = None, None
+
+    def make(self, cfg: DictConfig, seed: int):
+        from mapexplore.agents.completion import Completion, Optimistic
+        from mapexplore.agents.tour import TourExplorer, TourParams
+        from mapexplore.envs.factory import build_dataclass, make_env, make_sim_params
+
+        params = OmegaConf.to_container(cfg.algo, resolve=True)
+        params.pop("name", None)
+        params = build_dataclass(TourParams, params, "algo")
+        if self.loaded != params.completion:  # a file's network, loaded once for all plans
+            self.predictor = Completion(params.completion) if params.completion else Optimistic()
+            self.loaded = params.completion
+        env = make_env(cfg, seed=seed, emit_map=True)
+        sim = make_sim_params(OmegaConf.to_container(cfg.env, resolve=True))
+        explorer = TourExplorer(env.base_env.plan.grid, sim.robot.radius, sim.robot.max_linear,
+                                sim.robot.max_angular, params, self.predictor,
+                                sim.lidar.max_range)  # fmt: skip
+        return env, explorer
+
+
 #: The explorers that need no checkpoint, by ``algo.name``.
-SCRIPTED = {"frontier": FrontierSource, "wall_follower": WallFollowerSource}
+SCRIPTED = {
+    "frontier": FrontierSource,
+    "wall_follower": WallFollowerSource,
+    "completion_tour": TourSource,
+}
 
 
 def with_checkpoint_features(cfg: DictConfig) -> DictConfig:
@@ -155,7 +185,8 @@ def load_source(cfg: DictConfig, asked_algo: str | None = None):
     if not path:
         raise ConfigError(
             "mode=eval needs checkpoint=PATH (a latest.pt or best.pt of a run), "
-            "or algo=frontier (or nearest_frontier, wall_follower) for a scripted explorer"
+            "or algo=frontier (or nearest_frontier, wall_follower, completion_tour) for an "
+            "explorer that needs none"
         )
     path = Path(str(path)).expanduser()
     if not path.is_file():

@@ -12,6 +12,8 @@ import pandas as pd
 import pytest
 import torch
 
+from mapexplore.agents.completion import Completion
+from mapexplore.agents.tour import predicted, visibility
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
 
 from conftest import ROOT  # isort: skip
@@ -47,13 +49,13 @@ def _box(h: int = 40, w: int = 60):
 def test_the_predicted_plan_takes_the_truth_within_the_horizon_and_no_further(scripts):
     truth, ternary = _box()
     grid = SimpleNamespace(resolution=0.05)
-    plan0, pred0 = scripts.predicted_plan_route.predicted(ternary, truth, 0.0, grid)
+    plan0, pred0 = predicted(ternary, truth, 0.0, grid)
     assert (pred0 == ternary).all() and not (plan0.free_mask & (ternary == UNKNOWN)).any()
-    plan, pred = scripts.predicted_plan_route.predicted(ternary, truth, 0.5, grid)
+    plan, pred = predicted(ternary, truth, 0.5, grid)
     assert (pred[:, :20] == ternary[:, :20]).all()  # what the map knows stays
     assert pred[20, 29] == FREE and pred[20, 31] == UNKNOWN  # 10 cells = 0.5 m beyond it
     assert pred[0, 25] == OCCUPIED and plan.wall_mask[0, 25] and plan.clearance[1, 25] == 0.05
-    plan_all, pred_all = scripts.predicted_plan_route.predicted(ternary, truth, np.inf, grid)
+    plan_all, pred_all = predicted(ternary, truth, np.inf, grid)
     assert (plan_all.free_mask == truth.free_mask).all() and (pred_all != UNKNOWN).all()
 
 
@@ -160,7 +162,7 @@ def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
         np.savez_compressed(tmp_path / f"{i}.npz", maps=np.stack(maps), truth=truth, factor=2)
     out = tmp_path / "completion.pt"
     mc.fit([tmp_path], out, epochs=30, seed=0, reach=3.0, width=8, depth=2, lr=3e-3, size=8)
-    completion = mc.Completion(out)
+    completion = Completion(out)
     truth, ternary = _box(36, 44)  # fine cells; coarse 18 x 22
     classes = completion.classes(ternary)
     unknown = ternary == UNKNOWN
@@ -177,13 +179,10 @@ def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
     assert rows["decisions"].iloc[1] < rows["decisions"].iloc[0]  # one per tour stop
 
 
-def test_the_compiled_visibility_is_the_ray_by_ray_one(monkeypatch):
-    """``known_plan_route.visibility`` casts its rays in a compiled loop; each viewpoint's
+def test_the_compiled_visibility_is_the_ray_by_ray_one():
+    """``mapexplore.agents.tour.visibility`` casts its rays in a compiled loop; each viewpoint's
     cells are those of casting every ray with numpy, up to its first wall cell."""
     import math
-
-    monkeypatch.syspath_prepend(str(ROOT / "analysis"))
-    import known_plan_route as kpr
 
     rng = np.random.default_rng(1)
     wall = rng.random((50, 70)) < 0.04
@@ -194,7 +193,7 @@ def test_the_compiled_visibility_is_the_ray_by_ray_one(monkeypatch):
                            wall_mask=wall, clearance=np.ones(free.shape))  # fmt: skip
     where = np.zeros(free.shape, dtype=bool)
     where[:, :50] = True
-    views, vis = kpr.visibility(plan, 0.25, 0.0, 1.0, rays=90, where=where)
+    views, vis = visibility(plan, 0.25, 0.0, 1.0, rays=90, where=where)
     assert len(views) and (views[:, 1] < 50).all()
     angles = np.linspace(0.0, 2 * math.pi, 90, endpoint=False)
     radii = np.arange(0.0, 1.0, 0.025) / 0.05

@@ -48,8 +48,12 @@ def _job_config(job: Path) -> tuple[dict, dict]:
 
 
 def _entrant(hydra: dict, config: dict) -> tuple[str, str | None]:
-    """``(entrant, family)`` of a job: its ``algo`` choice (or checkpoint) and plan family."""
+    """``(entrant, family)`` of a job: its ``algo`` choice (or checkpoint; a tour explorer's
+    with its map completion's file: ``completion_tour:<stem>``) and plan family."""
     entrant = hydra["runtime"]["choices"].get("algo", "?")
+    completion = (config.get("algo") or {}).get("completion")
+    if completion:  # one tour explorer a completion file
+        entrant = f"{entrant}:{Path(str(completion)).stem}"
     if config.get("checkpoint"):  # a run's latest.pt / best.pt by its run, else by its name
         path = Path(str(config["checkpoint"]))
         name = path.parent.name if path.name in ("latest.pt", "best.pt") else path.stem

@@ -24,6 +24,7 @@ from mapexplore.agents.dqn import DQNParams
 from mapexplore.agents.drqn import DRQNParams
 from mapexplore.agents.frontier import FrontierParams
 from mapexplore.agents.goal_dqn import GoalDQNParams
+from mapexplore.agents.tour import TourParams
 from mapexplore.errors import ConfigError
 from mapexplore.rollout import WallFollowerParams
 from mapexplore.sensors.lidar import LidarParams
@@ -218,6 +219,7 @@ ALGO_SCHEMAS = {
         ("goal_dqn", GoalDQNParams),
         ("frontier", FrontierParams),
         ("wall_follower", WallFollowerParams),
+        ("completion_tour", TourParams),
     )
 }
 

@@ -1,0 +1,71 @@
+"""The tour explorer (``algo=completion_tour``, ``mapexplore/agents/tour.py``): a benchmark
+entrant that tours viewpoints over a learned map completion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from conftest import ROOT, run_app
+from hydra import compose, initialize_config_dir
+
+from mapexplore.__main__ import CONFIG_PATH
+from mapexplore.errors import CheckpointError, ConfigError
+
+#: The committed completion the entrant's config names.
+COMPLETION = "analysis/weights/completion_range2_s0.pt"
+
+
+def cfg(*overrides):
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base="1.3"):
+        return compose("config", overrides=["+experiment=unseen_plans", "eval.generated_count=1",
+                                            *overrides])  # fmt: skip
+
+
+def _episode(c):
+    from mapexplore.evaluation import evaluate_on
+    from mapexplore.policies import SCRIPTED
+
+    (ep,) = evaluate_on(c, SCRIPTED[c.algo.name](), plan="gen:rooms/test/0",
+                        eval_set="final").episodes  # fmt: skip
+    return ep
+
+
+def test_a_tour_of_no_reach_is_nearest_frontier_and_one_over_the_completion_is_not():
+    """With ``horizon=0`` nothing is predicted: the tour explorer takes the nearest frontier
+    at each decision, and drives the nearest-frontier entrant's episode pose for pose. Over
+    the committed completion it plans its own route, to C."""
+    ref = _episode(cfg("algo=nearest_frontier"))
+    none = _episode(cfg("algo=completion_tour", "algo.horizon=0", "algo.planner_every=5"))
+    assert ref.poses.shape == none.poses.shape and np.array_equal(ref.poses, none.poses)
+    tour = _episode(cfg("algo=completion_tour", f"algo.completion={ROOT / COMPLETION}"))
+    assert tour.score[0] >= 0.93 and tour.poses.shape != ref.poses.shape  # at C, its own way
+
+
+def test_bad_tour_configs_and_completion_files_are_refused_with_a_message(tmp_path):
+    from mapexplore.policies import TourSource
+
+    with pytest.raises(ConfigError, match="cover in"):
+        TourSource().make(cfg("algo=completion_tour", "algo.cover=1.5"), 0)
+    with pytest.raises(CheckpointError, match="no such file"):
+        TourSource().make(cfg("algo=completion_tour", f"algo.completion={tmp_path}/no.pt"), 0)
+    torch.save({"agent": {}}, tmp_path / "agent.pt")
+    with pytest.raises(CheckpointError, match=r"not a map completion.*state_dict"):
+        TourSource().make(cfg("algo=completion_tour", f"algo.completion={tmp_path}/agent.pt"), 0)
+    (tmp_path / "junk.pt").write_text("not torch")
+    proc = run_app("+experiment=unseen_plans", "algo=completion_tour", "eval.generated_count=1",
+                   f"algo.completion={tmp_path}/junk.pt", f"hydra.run.dir={tmp_path}/run",
+                   "logger=none", timeout=300)  # fmt: skip
+    text = proc.stdout + proc.stderr
+    assert proc.returncode != 0 and "Traceback" not in text, text[-2000:]
+    assert "is not a readable torch file" in text
+
+
+def test_the_board_names_a_tour_by_its_completion():
+    from mapexplore.analysis.leaderboard import _entrant
+
+    hydra = {"runtime": {"choices": {"algo": "completion_tour"}}}
+    config = {"algo": {"completion": COMPLETION}, "eval": {"generated_family": "rooms"}}
+    assert _entrant(hydra, config) == ("completion_tour:completion_range2_s0", "rooms")
+    config["algo"]["completion"] = ""  # unknown cells taken as free
+    assert _entrant(hydra, config) == ("completion_tour", "rooms")
