@@ -9,9 +9,10 @@ cells hold (free, wall, or outside the plan), trained on the generator's train p
 ``collect`` runs nearest frontier once on each plan (the known-plan routes' protocol,
 ``analysis/known_plan_route.py``) and keeps the SLAM map every ``--every`` control steps with
 the true plan in the map's frame, one ``<plan>.npz`` a plan, written when its episode ends
-(``--resume`` skips the plans already there). The maps are kept at ``--cell`` m (0.1): a
+(plans already there are skipped). The maps are kept at ``--cell`` m (0.1): a
 coarse cell is a wall where any of its fine cells is, else free where any is, else unknown
-(the truth's third class, outside, where neither).
+(the truth's third class, outside, where neither). The folder keeps ``--set``'s changes
+(``protocol.json``); adding to a folder collected with others is refused.
 
 ``fit`` trains :class:`CompletionNet` with cross-entropy on the unknown cells within
 ``--reach`` m of a known one, each map in one of its eight flips and quarter turns at random
@@ -37,7 +38,7 @@ from scipy import ndimage
 from torch import nn
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rollout_bound import add_set_arg, config, drive, make
+from rollout_bound import add_set_arg, config, drive, hold_protocol, make
 
 from mapexplore.agents.completion import CLASSES, CompletionNet, coarsen, one_hot
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
@@ -263,6 +264,10 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"--plans: START:STOP, not {args.plans!r}")
         if args.every < 1 or args.cell < 0.05:
             parser.error("--every must be ≥ 1 and --cell ≥ 0.05 m (the map's cell)")
+        have = args.out.is_dir() and any(args.out.glob("*.npz"))
+        hold_protocol(parser, args.out, args.set, reads=have, writes=False)
+        args.out.mkdir(parents=True, exist_ok=True)
+        hold_protocol(parser, args.out, args.set, reads=False, writes=True)
         collect(args.family, range(start, stop), args.every, args.cell, args.out, args.set)
     else:
         for folder in args.data:

@@ -119,7 +119,11 @@ def test_bad_arguments_are_one_line(scripts, tmp_path, capsys):
     for argv, says in [
         (["collect", "--plans", "3", "--out", str(tmp_path)], "--plans: START:STOP"),
         (["fit", "--data", str(tmp_path / "none"), "--out", "x.pt"], "is not a folder"),
-    ]:
+        (["collect", "--plans", "0:1", "--out", str(tmp_path / "maps"), "--set",
+          "env.lidar.max_range=2"], "was made with --set (none), not env.lidar.max_range=2"),
+    ]:  # fmt: skip
+        (tmp_path / "maps").mkdir(exist_ok=True)
+        (tmp_path / "maps" / "0.npz").write_bytes(b"")  # collected without --set
         with pytest.raises(SystemExit):
             scripts.map_completion.main(argv)
         assert says in capsys.readouterr().err
