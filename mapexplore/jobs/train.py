@@ -132,9 +132,10 @@ def test_plans(cfg: DictConfig, source, run: RunDir, writer, frames: int, algo: 
 
 
 def scripted_job(cfg: DictConfig, run: RunDir) -> dict:
-    """A scripted explorer (``algo=frontier``, ``nearest_frontier``, ``wall_follower``) in a
-    training job: nothing to learn, so the thesis's final test (training start,
-    ``budget.eval_episodes``) plus any ``eval.plans``, and sweeps can mix it with agents."""
+    """An explorer trained by no run (``algo=frontier``, ``nearest_frontier``,
+    ``wall_follower``, ``completion_tour``) in a training job: nothing to learn, so the
+    thesis's final test (training start, ``budget.eval_episodes``) plus any ``eval.plans``,
+    and sweeps can mix it with agents."""
     from mapexplore.evaluation import mean_of
     from mapexplore.policies import SCRIPTED
 
