@@ -167,7 +167,7 @@ def test_config_typos_are_rejected(tmp_path):
     for override, message in (
         ("budget.frams=10", "Key 'frams' not in 'BudgetConfig'"),
         ("+algo.hiden=5", "unknown key algo.hiden; allowed keys: hidden"),
-        ("algo=dqnn", "Could not find 'algo/dqnn' (the algo options: ddpg, ddpg_thesis, dqn,"),
+        ("algo=dqnn", "Could not find 'algo/dqnn' (the algo options: completion_tour, ddpg, ddpg"),
     ):
         proc = subprocess.run(
             [

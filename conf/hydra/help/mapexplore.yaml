@@ -27,7 +27,8 @@ template: |
 
   Main groups (GROUP=OPTION; conf/GROUP/*.yaml):
     algo     ddpg (default), ddpg_thesis, dqn, drqn, goal_dqn (chooses frontier goals);
-             not trained: frontier, nearest_frontier, wall_follower
+             not trained: frontier, nearest_frontier, wall_follower,
+             completion_tour (tours over a fitted map completion)
     reward   curiosity (default), oracle, infogain, baseline
     budget   short (default), smoke, thesis, thesis_176k; explorer_smoke, explorer_short,
              explorer_full (goal_dqn); reactive_short
