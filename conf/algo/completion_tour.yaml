@@ -8,4 +8,6 @@
 defaults:
   - completion_tour_schema
   - _self_
-completion: analysis/weights/completion_range2_s0.pt
+# The default: the first completion fitted on the benchmark sensor's maps
+# (analysis/results/explorer/map_completion_range35), a path from the repository root.
+completion: analysis/weights/completion_range35_s0.pt
