@@ -206,5 +206,6 @@ def test_the_compiled_visibility_is_the_ray_by_ray_one():
         r = np.clip(np.round(r0 + dr).astype(int), 0, 49)
         c = np.clip(np.round(c0 + dc).astype(int), 0, 69)
         seen = ~(np.cumsum(wall[r, c], axis=1) > 0) & free[r, c]
-        assert vis[i].indices.tolist() == np.unique(r[seen] * 70 + c[seen]).tolist(), i
+        cells = vis[i].indices.tolist()  # in the order the rays meet them, each once
+        assert sorted(cells) == np.unique(r[seen] * 70 + c[seen]).tolist(), i
         assert (vis[i].data == 1.0).all()

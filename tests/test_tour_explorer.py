@@ -42,11 +42,29 @@ def test_a_tour_of_no_reach_is_nearest_frontier_and_one_over_the_completion_is_n
     assert tour.score[0] >= 0.93 and tour.poses.shape != ref.poses.shape  # at C, its own way
 
 
+def test_a_held_stop_stays_first_while_it_lengthens_the_tour_by_at_most_hold():
+    """Stops on a line at 1, 3 and 6 m from the robot, the last decision's at 3 m: the
+    shortest tour takes them in line (6 m); with the held one first (3, 1, 6) it is 10 m."""
+    from mapexplore.agents.tour import TourChoice
+
+    x = np.array([0.0, 1.0, 3.0, 6.0])
+    pair = np.abs(x[:, None] - x[None])
+    choice = TourChoice()
+    choice.exact = 9
+    for hold, first in ((0.5, 1), (0.6, 1), (0.7, 2), (1.0, 2)):  # 10 / 6 = 1.67
+        choice.hold = hold
+        order = choice._hold(pair, [1, 2, 3], 2)
+        assert order == ([1, 2, 3] if first == 1 else [2, 1, 3]), (hold, order)
+    assert choice._hold(pair, [2, 1, 3], 2) == [2, 1, 3]  # first already
+
+
 def test_bad_tour_configs_and_completion_files_are_refused_with_a_message(tmp_path):
     from mapexplore.policies import TourSource
 
     with pytest.raises(ConfigError, match="cover in"):
         TourSource().make(cfg("algo=completion_tour", "algo.cover=1.5"), 0)
+    with pytest.raises(ConfigError, match="hold must be"):
+        TourSource().make(cfg("algo=completion_tour", "algo.hold=-0.1"), 0)
     with pytest.raises(CheckpointError, match="no such file"):
         TourSource().make(cfg("algo=completion_tour", f"algo.completion={tmp_path}/no.pt"), 0)
     torch.save({"agent": {}}, tmp_path / "agent.pt")

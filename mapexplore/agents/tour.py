@@ -66,25 +66,25 @@ def visibility(plan, spacing: float, margin: float, sensor_range: float, rays: i
     dr = np.sin(angles)[:, None] * radii[None, :]
     dc = np.cos(angles)[:, None] * radii[None, :]
     views = views.astype(np.int64)
-    counts = np.zeros(len(views), dtype=np.int64)
-    _cast(views, dr, dc, free, wall, counts, np.zeros(0, dtype=np.int64))
+    counts, cells = _cast(views, dr, dc, free, wall)
     indptr = np.concatenate([[0], np.cumsum(counts)])
-    cells = np.zeros(indptr[-1], dtype=np.int64)
-    _cast(views, dr, dc, free, wall, counts, cells)
+    # each row's cells in the order its rays meet them: products need no sorted indices
     vis = sparse.csr_matrix(
         (np.ones(len(cells), dtype=np.float32), cells, indptr), shape=(len(views), h * w)
     )
-    vis.sort_indices()
     return views, vis
 
 
 @numba.njit(cache=True, nogil=True)
-def _cast(views, dr, dc, free, wall, counts, cells) -> None:
+def _cast(views, dr, dc, free, wall):
     """The free cells each viewpoint sees along the rays ``(dr, dc)`` (cell offsets, ray by
-    sample), each cell once, up to the first wall cell of a ray: counted into ``counts``
-    when ``cells`` is empty, else written there (viewpoint after viewpoint)."""
+    sample), each cell once, up to the first wall cell of a ray: their counts a viewpoint
+    and the cells, viewpoint after viewpoint."""
     h, w = free.shape
     stamp = np.full(h * w, -1, dtype=np.int64)
+    counts = np.zeros(len(views), dtype=np.int64)
+    seen = np.empty(dr.size, dtype=np.int64)  # one viewpoint's cells
+    cells = np.empty(max(1024, 256 * len(views)), dtype=np.int64)
     at = 0
     for i in range(len(views)):
         r0, c0, n = views[i, 0], views[i, 1], 0
@@ -96,11 +96,15 @@ def _cast(views, dr, dc, free, wall, counts, cells) -> None:
                     break
                 if free[r, c] and stamp[r * w + c] != i:
                     stamp[r * w + c] = i
-                    if len(cells):
-                        cells[at] = r * w + c
-                        at += 1
+                    seen[n] = r * w + c
                     n += 1
-        counts[i] = n
+        if at + n > len(cells):  # grow the buffer
+            grown = np.empty(2 * (at + n), dtype=np.int64)
+            grown[:at] = cells[:at]
+            cells = grown
+        cells[at : at + n] = seen[:n]
+        counts[i], at = n, at + n
+    return counts, cells[:at].copy()
 
 
 def open_tour(dist: np.ndarray, exact: int = 13) -> list[int]:
@@ -200,14 +204,16 @@ class TourChoice(Viewpoints):
     before an episode; needs ``sensor_range`` (m)."""
 
     def setup(self, predictor, horizon: float, cover: float, spacing: float, min_gain: int,
-              exact: int = 9, keep: bool = False) -> None:  # fmt: skip
+              exact: int = 9, keep: bool = False, hold: float = 0.0) -> None:  # fmt: skip
         """``predictor`` maps a ternary SLAM map to a plan-like ``free_mask`` and
         ``wall_mask`` on its cells (the unknown cells take those within ``horizon`` m).
-        With ``keep`` the tour is kept between decisions (:meth:`_first_stop`)."""
+        With ``keep`` the tour is kept between decisions; with ``hold`` > 0 the last stop
+        stays first while that lengthens the tour by at most ``hold`` of its length
+        (:meth:`_first_stop`)."""
         self.predictor, self.horizon, self.cover = predictor, float(horizon), float(cover)
-        self.keep, self.stops = bool(keep), []
+        self.keep, self.stops, self.hold = bool(keep), [], float(hold)
         self.spacing, self.min_gain, self.exact = float(spacing), int(min_gain), int(exact)
-        self.goal_view = None
+        self.goal_view = self.goal_cell = None
 
     def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
         from skimage.graph import MCP_Geometric
@@ -236,7 +242,7 @@ class TourChoice(Viewpoints):
             return FrontierExplorer.candidates(self, ternary, pose)
         area = (np.count_nonzero(ternary == FREE), np.count_nonzero(plan.free_mask))
         k = self._first_stop(target, worth, dist, (r0, c0), area, d)
-        self.goal_view = k
+        self.goal_view, self.goal_cell = k, (int(self.views[k, 0]), int(self.views[k, 1]))
         goal = (int(self.views[k, 0]), int(self.views[k, 1]))
         return Candidates([goal], np.array([d[k]]), np.array([d[k] / res]),
                           np.array([0.0]), mcp)  # fmt: skip
@@ -251,7 +257,11 @@ class TourChoice(Viewpoints):
         it, and the stops it still needs are inserted where each lengthens the tour least.
         Over a plan that no longer changes the tour is the first one, driven to its end.
         When no stop is needed the viewpoint of most unknown cells per metre (plus 1 m) is
-        next."""
+        next.
+
+        With ``hold``, the last decision's stop, while still worth its trip and not reached,
+        stays first unless the shortest tour through it first is longer than ``1 + hold``
+        times the shortest tour."""
         from skimage.graph import MCP_Geometric
 
         pool = np.flatnonzero(worth)
@@ -278,6 +288,14 @@ class TourChoice(Viewpoints):
             self.stops = []
             gains = np.asarray(self.vis[pool] @ target.astype(np.float32)).reshape(-1)
             return int(pool[np.argmax(gains / (d[pool] + 1.0))])
+        held, extra = None, False
+        if self.hold > 0 and self.goal_view is not None and not self.keep:
+            where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
+            k = where.get(self.goal_cell)
+            if k is not None and worth[k] and d[k] >= self.params.goal_tolerance:
+                held, extra = k, k not in index
+                if extra:  # a stop of the held tour only
+                    index = [*index, k]
         points = [start] + [tuple(self.views[k]) for k in index]
         pair = np.zeros((len(points), len(points)))
         pair[0] = [dist[q] for q in points]
@@ -294,9 +312,27 @@ class TourChoice(Viewpoints):
                          if i + 1 < len(route) else 0.0) for i in range(len(route))]  # fmt: skip
                 order.insert(int(np.argmin(cost)), j)
         else:
-            order = open_tour(pair, exact=self.exact)
+            fresh = pair[:-1, :-1] if extra else pair
+            order = open_tour(fresh, exact=self.exact)
+        if held is not None:
+            order = self._hold(pair, order, index.index(held) + 1)
         self.stops = [tuple(int(v) for v in self.views[index[i - 1]]) for i in order]
         return int(index[order[0] - 1])
+
+    def _hold(self, pair: np.ndarray, order: list[int], h: int) -> list[int]:
+        """``order``, or the shortest tour through its stops with stop ``h`` first when that
+        is at most ``1 + hold`` times as long (``pair``: distances, 0 the robot)."""
+        if order and order[0] == h:
+            return order
+        rest = [h] + [j for j in order if j != h]
+        sub = pair[np.ix_(rest, rest)]
+        then = [rest[i] for i in open_tour(sub, exact=self.exact)]
+        held = [h, *then]
+
+        def length(route):
+            return float(sum(pair[a, b] for a, b in zip([0, *route][:-1], route, strict=True)))
+
+        return held if length(held) <= (1.0 + self.hold) * length(order) else order
 
     def due(self, ternary: np.ndarray, pose: np.ndarray, seen: bool = True) -> bool:
         if self.goal_view is None:  # driving to a frontier
@@ -315,7 +351,8 @@ class TourParams(FrontierParams):
     the known cells the prediction is planned over. ``cover``: the share of predicted
     unknown free cells a tour sees. ``spacing`` (m): the viewpoint lattice. ``min_gain``
     (cells): what a viewpoint must show to be worth a trip. ``exact``: the most stops the
-    tour orders exactly (Held-Karp).
+    tour orders exactly (Held-Karp). ``hold``: how much longer (a share of its length) the
+    tour may grow by keeping the last stop first; 0 chooses afresh each decision.
     """
 
     gain_scale: float = 0.0
@@ -326,12 +363,15 @@ class TourParams(FrontierParams):
     spacing: float = 0.25
     min_gain: int = 20
     exact: int = 9
+    hold: float = 0.0
 
     def __post_init__(self) -> None:
         if self.horizon < 0 or not 0.0 < self.cover <= 1.0:
             raise ValueError("horizon must be ≥ 0 and cover in (0, 1]")
         if self.spacing <= 0 or self.min_gain < 1 or self.exact < 1:
             raise ValueError("spacing must be > 0, min_gain and exact at least 1")
+        if self.hold < 0:
+            raise ValueError("hold must be ≥ 0")
 
     def frontier(self) -> FrontierParams:
         """The frontier explorer's share of these parameters."""
@@ -354,9 +394,9 @@ class TourExplorer(TourChoice, FrontierExplorer):
                  params: TourParams, predictor, sensor_range: float) -> None:  # fmt: skip
         self.sensor_range = float(sensor_range)
         self.setup(predictor, params.horizon, params.cover, params.spacing, params.min_gain,
-                   params.exact)  # fmt: skip
+                   params.exact, hold=params.hold)  # fmt: skip
         super().__init__(grid, robot_radius, max_linear, max_angular, params.frontier())
 
     def reset(self) -> None:
         super().reset()
-        self.stops, self.goal_view, self.decisions = [], None, 0
+        self.stops, self.goal_view, self.goal_cell, self.decisions = [], None, None, 0
