@@ -33,6 +33,7 @@ Writes ``episodes.csv`` (one row per route and plan: success, path, decisions, s
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -53,37 +54,42 @@ class PredictedTour(TourChoice, Scripted):
     the viewpoint spacing (m) and ``min_gain`` (cells) before the episode."""
 
     def setup(self, plan, horizon: float, cover: float, spacing: float, min_gain: int,
-              exact: int = 9, completion=None, keep: bool = False) -> None:  # fmt: skip
+              exact: int = 9, completion=None, keep: bool = False,
+              hold: float = 0.0) -> None:  # fmt: skip
         """``completion`` (a :class:`~mapexplore.agents.completion.Completion` or another
         predictor), when given, stands in for ``plan``: the unknown cells take its
         prediction from the map of the moment. With ``keep`` the tour is kept between
-        decisions."""
+        decisions; ``hold`` is the entrant's ``algo.hold``."""
         predictor = completion if completion is not None else (lambda ternary: plan)
-        TourChoice.setup(self, predictor, horizon, cover, spacing, min_gain, exact, keep)
+        TourChoice.setup(self, predictor, horizon, cover, spacing, min_gain, exact, keep, hold)
 
 
 #: The route prefix of each predictor, in the page's order.
 PREFIX = {"truth": "", "optimistic": "optimistic, ", "completion": "completion, "}
 #: The route suffix of tours kept between decisions.
 KEPT = ", kept"
+#: What comes before a held tour's ``hold`` in its route's name.
+HELD = ", hold="
 
 
 def run(family: str, count: int, horizons, cover: float, spacing: float, min_gain: int,
         out=None, done=None, overrides=(), predictors=("truth",), completion=None,
-        keep: bool = False):  # fmt: skip
+        keep: bool = False, hold: float = 0.0):  # fmt: skip
     """The episodes: on each plan nearest frontier, then a receding tour per predictor and
     horizon: over the true plan (``truth``), over unknown cells taken as free
     (``optimistic``), or over the prediction of ``completion`` (a file of
     ``map_completion.py fit``). Each row is written to ``out`` as soon as it is made, and
     the ``(route, plan)`` rows of ``done`` are kept, not run again. With ``keep`` the tours
-    are kept between decisions (routes named ``..., kept``)."""
+    are kept between decisions (routes named ``..., kept``); with ``hold`` > 0 the last
+    stop is held (``..., hold=H``)."""
     from mapexplore.floorplan.sources import open_source
 
     def prepare(explorer, plan_name, td, args) -> None:
         horizon, model = args
         explorer.__class__ = PredictedTour
         truth = open_source(plan_name).plan.in_frame(explorer.grid)
-        explorer.setup(truth, horizon, cover, spacing, min_gain, completion=model, keep=keep)
+        explorer.setup(truth, horizon, cover, spacing, min_gain, completion=model, keep=keep,
+                       hold=hold)  # fmt: skip
 
     made = {
         "truth": lambda: None,
@@ -96,25 +102,24 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
         prefix = PREFIX[name]
         if name == "completion":  # the file's name tells one fit from another
             prefix = f"completion {Path(completion).stem}, "
-        routes += [(f"{prefix}horizon={h:g}{KEPT if keep else ''}", (h, model))
-                   for h in horizons]  # fmt: skip
+        suffix = KEPT if keep else f"{HELD}{hold:g}" if hold else ""
+        routes += [(f"{prefix}horizon={h:g}{suffix}", (h, model)) for h in horizons]
     return episodes(family, count, routes, prepare, overrides, out, done)
 
 
-def order(route: str) -> tuple[bool, int, float]:
+def order(route: str) -> tuple[bool, int, float, float]:
     """Tours planned afresh first, then kept ones; over the true plan, then the optimistic
-    ones, then the completion's; by horizon."""
+    ones, then the completion's; by horizon, then by hold."""
     kept = route.endswith(KEPT)
-    route = route.removesuffix(KEPT)
+    route, _, held = route.removesuffix(KEPT).partition(HELD)
     prefix, horizon = route.rsplit("horizon=", 1)
     kind = 2 if prefix.startswith("completion") else list(PREFIX.values()).index(prefix)
-    return kept, kind, float(horizon)
+    return kept, kind, float(horizon), float(held or 0.0)
 
 
 def label(route: str) -> str:
     """The route's name with its horizon's unit: ``optimistic, horizon=1 m, kept``."""
-    kept = route.endswith(KEPT)
-    return f"{route.removesuffix(KEPT)} m{KEPT if kept else ''}"
+    return re.sub(r"(horizon=[^,]+)", r"\1 m", route, count=1)
 
 
 def tour_groups(episodes: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
@@ -163,6 +168,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--min-gain", type=int, default=20)
     parser.add_argument("--keep", action="store_true",
                         help="keep each tour between decisions, adding stops it needs")  # fmt: skip
+    parser.add_argument("--hold", type=float, default=0.0,
+                        help="keep the last stop first while the tour grows by at most "
+                        "this share of its length (the entrant's algo.hold)")  # fmt: skip
     parser.add_argument("--predictors", default="truth",
                         help=f"comma-separated, of {', '.join(PREFIX)}")  # fmt: skip
     parser.add_argument("--completion", type=Path, default=None,
@@ -177,6 +185,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--horizon: comma-separated metres or inf, not {args.horizon!r}")
     if any(h < 0 for h in horizons) or not 0.0 < args.cover <= 1.0:
         parser.error("--horizon must be ≥ 0 and --cover in (0, 1]")
+    if args.hold < 0 or (args.hold and args.keep):
+        parser.error("--hold must be ≥ 0, and a kept tour holds no stop")
     predictors = [v for v in args.predictors.split(",") if v]
     if not set(predictors) <= set(PREFIX):
         parser.error(f"--predictors: of {', '.join(PREFIX)}, not {args.predictors!r}")
@@ -188,7 +198,7 @@ def main(argv: list[str] | None = None) -> None:
     if not args.page_only:
         run(args.family, args.count, horizons, args.cover, args.spacing, args.min_gain,
             out / "episodes.csv", done, args.set, predictors, args.completion,
-            args.keep)  # fmt: skip
+            args.keep, args.hold)  # fmt: skip
     episodes = pd.read_csv(out / "episodes.csv")
     text = page(episodes, args.family, args.cover, args.spacing, args.min_gain, args.set)
     figure(episodes, args.family, out / "ratios.png", args.set, tour_groups(episodes),
