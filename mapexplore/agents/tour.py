@@ -266,8 +266,10 @@ class TourChoice(Viewpoints):
 
         pool = np.flatnonzero(worth)
         unseen, total = target.astype(np.float32), target.sum()
-        if self.keep:
+        where = {}  # a cell's viewpoint, for the stops of the last decision
+        if self.keep or self.hold > 0:
             where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
+        if self.keep:
             kept = [where[q] for q in self.stops if q in where and worth[where[q]]]
             for k in kept:
                 unseen[self.vis[k].indices] = 0.0
@@ -290,7 +292,6 @@ class TourChoice(Viewpoints):
             return int(pool[np.argmax(gains / (d[pool] + 1.0))])
         held, extra = None, False
         if self.hold > 0 and self.goal_view is not None and not self.keep:
-            where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
             k = where.get(self.goal_cell)
             if k is not None and worth[k] and d[k] >= self.params.goal_tolerance:
                 held, extra = k, k not in index
@@ -322,7 +323,7 @@ class TourChoice(Viewpoints):
     def _hold(self, pair: np.ndarray, order: list[int], h: int) -> list[int]:
         """``order``, or the shortest tour through its stops with stop ``h`` first when that
         is at most ``1 + hold`` times as long (``pair``: distances, 0 the robot)."""
-        if order and order[0] == h:
+        if order[0] == h:
             return order
         rest = [h] + [j for j in order if j != h]
         sub = pair[np.ix_(rest, rest)]
