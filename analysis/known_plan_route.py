@@ -16,6 +16,9 @@ every ``planner_every`` steps, or when the goal's gain falls below ``--min-gain`
   visited in the order of the shortest open tour from the start (Held-Karp up to 13 stops,
   nearest neighbour and 2-opt beyond); stops that no longer show ``--min-gain`` cells are
   skipped, and greedy (``L = 1``) takes over if the tour ends short of C.
+* ``tour=F, pruned``: that tour without the stops that the drive between the others
+  makes redundant: while what the route sees — its stops and the viewpoints its planned
+  paths pass — stays at least ``F``, the stop whose leaving saves the most length goes.
 
 They see the unseen plan, which no explorer can. Each is a route a planner with the plan
 in hand can drive, so the shortest of them a plan shows at least how much a choice of
@@ -53,7 +56,7 @@ from rollout_bound import (
 )
 
 from mapexplore.agents.frontier import Candidates, traversal_costs
-from mapexplore.agents.tour import Viewpoints, open_tour, visibility
+from mapexplore.agents.tour import Coverage, Viewpoints, leg_views, open_tour, prune, visibility
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
 
 
@@ -63,7 +66,7 @@ class KnownPlan(Viewpoints, Scripted):
 
     def setup(self, plan, lam: float, spacing: float, min_gain: int) -> None:
         p, self.tour = self.params, None
-        self.lam, self.min_gain = float(lam), int(min_gain)
+        self.lam, self.min_gain, self.spacing = float(lam), int(min_gain), float(spacing)
         self.views, self.vis = visibility(
             plan, spacing, self.robot_radius + p.inflation_margin + 0.02, self.sensor_range
         )
@@ -74,9 +77,11 @@ class KnownPlan(Viewpoints, Scripted):
             p.wall_clearance, p.wall_cost,
         )  # fmt: skip
 
-    def plan_tour(self, start_xy, cover: float) -> None:
+    def plan_tour(self, start_xy, cover: float, pruned: bool = False) -> None:
         """Switch to the tour route: a greedy set cover of viewpoints that sees ``cover``
-        of the free cells, in the order of the shortest open tour from ``start_xy``."""
+        of the free cells, in the order of the shortest open tour from ``start_xy``; with
+        ``pruned``, without the stops that what the drive between the others sees makes
+        redundant (:func:`~mapexplore.agents.tour.prune`)."""
         from skimage.graph import MCP_Geometric
 
         seen = np.zeros(self.vis.shape[1], dtype=np.float32)
@@ -86,13 +91,21 @@ class KnownPlan(Viewpoints, Scripted):
             chosen.append(k)
             seen = np.maximum(seen, self.vis[k].toarray().reshape(-1))
         r0, c0 = self.grid.world_to_cell(*start_xy)
-        points = [(r0, c0)] + [tuple(self.views[k]) for k in chosen]
-        dist = np.zeros((len(points), len(points)))
+        points = [(r0, c0)] + [tuple(int(v) for v in self.views[k]) for k in chosen]
+        dist, mcps = np.zeros((len(points), len(points))), []
         for i, pt in enumerate(points):
-            d, _ = MCP_Geometric(self._open(*pt), fully_connected=True).find_costs([pt])
+            mcps.append(MCP_Geometric(self._open(*pt), fully_connected=True))
+            d, _ = mcps[-1].find_costs([pt])
             dist[i] = [d[q] for q in points]
         dist = np.where(np.isfinite(dist), dist, 1e9)
-        self.tour = [chosen[i - 1] for i in open_tour(np.maximum(dist, dist.T))]
+        dist = np.maximum(dist, dist.T)
+        order = open_tour(dist)
+        if pruned:
+            where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
+            step = max(1, round(self.spacing / self.grid.resolution))
+            sees, covered = leg_views(mcps, points, where, step), Coverage(self.vis, total)
+            order = prune([0, *order], dist, sees, covered, cover * total.sum())[1:]
+        self.tour = [chosen[i - 1] for i in order]
 
     def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:
         from skimage.graph import MCP_Geometric
@@ -161,22 +174,24 @@ def episodes(family: str, count: int, routes, prepare, overrides=(), out=None,
 
 
 def run(family: str, count: int, lams, covers, spacing: float, min_gain: int, out=None,
-        done=None, overrides=()):  # fmt: skip
+        done=None, overrides=(), pruned=()):  # fmt: skip
     """The episodes (:func:`episodes`): on each plan nearest frontier, then a greedy route
-    per ``lams`` and a tour per ``covers`` (greedy after the tour)."""
+    per ``lams``, a tour per ``covers`` and a pruned tour per ``pruned`` (greedy after the
+    tours)."""
     from mapexplore.floorplan.sources import open_source
 
     def prepare(explorer, plan_name, td, args) -> None:
-        lam, cover = args
+        lam, cover, cut = args
         explorer.__class__ = KnownPlan
         explorer.setup(open_source(plan_name).plan.in_frame(explorer.grid), lam, spacing,
                        min_gain)  # fmt: skip
         if cover is not None:
-            explorer.plan_tour(td.get("slam_pose")[:2].tolist(), cover)
+            explorer.plan_tour(td.get("slam_pose")[:2].tolist(), cover, cut)
 
     routes = [("nearest", None)]
-    routes += [(f"lam={lam:g}", (lam, None)) for lam in lams]
-    routes += [(f"tour={c:g}", (1.0, c)) for c in covers]
+    routes += [(f"lam={lam:g}", (lam, None, False)) for lam in lams]
+    routes += [(f"tour={c:g}", (1.0, c, False)) for c in covers]
+    routes += [(f"tour={c:g}, pruned", (1.0, c, True)) for c in pruned]
     return episodes(family, count, routes, prepare, overrides, out, done)
 
 
@@ -263,6 +278,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--tour", default="0.85,0.9,0.95", help="the tours' cover (comma-separated)"
     )
+    parser.add_argument(
+        "--pruned", default="", help="the pruned tours' cover (comma-separated; none by default)"
+    )
     parser.add_argument("--spacing", type=float, default=0.25)
     parser.add_argument("--min-gain", type=int, default=20)
     add_set_arg(parser)
@@ -270,13 +288,14 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     lams = [float(v) for v in args.lam.split(",")] if args.lam else []
     covers = [float(v) for v in args.tour.split(",")] if args.tour else []
+    pruned = [float(v) for v in args.pruned.split(",")] if args.pruned else []
     out, done = output(parser, args)
     reads = done is not None or args.page_only
     hold_protocol(parser, out, args.set, reads, writes=not args.page_only)
     if not args.page_only:
         csv = out / "episodes.csv"
         run(args.family, args.count, lams, covers, args.spacing, args.min_gain, csv, done,
-            args.set)  # fmt: skip
+            args.set, pruned)  # fmt: skip
     episodes = pd.read_csv(out / "episodes.csv")
     page_text = page(episodes, args.family, args.spacing, args.min_gain, args.set)
     figure(episodes, args.family, out / "ratios.png", args.set)

@@ -55,13 +55,15 @@ class PredictedTour(TourChoice, Scripted):
 
     def setup(self, plan, horizon: float, cover: float, spacing: float, min_gain: int,
               exact: int = 9, completion=None, keep: bool = False,
-              hold: float = 0.0) -> None:  # fmt: skip
+              hold: float = 0.0, prune: bool = False) -> None:  # fmt: skip
         """``completion`` (a :class:`~mapexplore.agents.completion.Completion` or another
         predictor), when given, stands in for ``plan``: the unknown cells take its
         prediction from the map of the moment. With ``keep`` the tour is kept between
-        decisions; ``hold`` is the entrant's ``algo.hold``."""
+        decisions; ``hold`` and ``prune`` are the entrant's ``algo.hold`` and
+        ``algo.prune``."""
         predictor = completion if completion is not None else (lambda ternary: plan)
-        TourChoice.setup(self, predictor, horizon, cover, spacing, min_gain, exact, keep, hold)
+        TourChoice.setup(self, predictor, horizon, cover, spacing, min_gain, exact, keep, hold,
+                         prune)  # fmt: skip
 
 
 #: The route prefix of each predictor, in the page's order.
@@ -70,18 +72,20 @@ PREFIX = {"truth": "", "optimistic": "optimistic, ", "completion": "completion, 
 KEPT = ", kept"
 #: What comes before a held tour's ``hold`` in its route's name.
 HELD = ", hold="
+#: The route suffix of pruned tours (after a held tour's ``hold``).
+PRUNED = ", pruned"
 
 
 def run(family: str, count: int, horizons, cover: float, spacing: float, min_gain: int,
         out=None, done=None, overrides=(), predictors=("truth",), completion=None,
-        keep: bool = False, hold: float = 0.0):  # fmt: skip
+        keep: bool = False, hold: float = 0.0, prune: bool = False):  # fmt: skip
     """The episodes: on each plan nearest frontier, then a receding tour per predictor and
     horizon: over the true plan (``truth``), over unknown cells taken as free
     (``optimistic``), or over the prediction of ``completion`` (a file of
     ``map_completion.py fit``). Each row is written to ``out`` as soon as it is made, and
     the ``(route, plan)`` rows of ``done`` are kept, not run again. With ``keep`` the tours
     are kept between decisions (routes named ``..., kept``); with ``hold`` > 0 the last
-    stop is held (``..., hold=H``)."""
+    stop is held (``..., hold=H``); with ``prune`` the tours are pruned (``..., pruned``)."""
     from mapexplore.floorplan.sources import open_source
 
     def prepare(explorer, plan_name, td, args) -> None:
@@ -89,7 +93,7 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
         explorer.__class__ = PredictedTour
         truth = open_source(plan_name).plan.in_frame(explorer.grid)
         explorer.setup(truth, horizon, cover, spacing, min_gain, completion=model, keep=keep,
-                       hold=hold)  # fmt: skip
+                       hold=hold, prune=prune)  # fmt: skip
 
     made = {
         "truth": lambda: None,
@@ -103,18 +107,21 @@ def run(family: str, count: int, horizons, cover: float, spacing: float, min_gai
         if name == "completion":  # the file's name tells one fit from another
             prefix = f"completion {Path(completion).stem}, "
         suffix = KEPT if keep else f"{HELD}{hold:g}" if hold else ""
+        suffix += PRUNED if prune else ""
         routes += [(f"{prefix}horizon={h:g}{suffix}", (h, model)) for h in horizons]
     return episodes(family, count, routes, prepare, overrides, out, done)
 
 
-def order(route: str) -> tuple[bool, int, float, float]:
+def order(route: str) -> tuple[bool, int, float, bool, float]:
     """Tours planned afresh first, then kept ones; over the true plan, then the optimistic
-    ones, then the completion's; by horizon, then by hold."""
+    ones, then the completion's; by horizon, unpruned first, then by hold."""
+    pruned = route.endswith(PRUNED)
+    route = route.removesuffix(PRUNED)
     kept = route.endswith(KEPT)
     route, _, held = route.removesuffix(KEPT).partition(HELD)
     prefix, horizon = route.rsplit("horizon=", 1)
     kind = 2 if prefix.startswith("completion") else list(PREFIX.values()).index(prefix)
-    return kept, kind, float(horizon), float(held or 0.0)
+    return kept, kind, float(horizon), pruned, float(held or 0.0)
 
 
 def label(route: str) -> str:
@@ -171,6 +178,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--hold", type=float, default=0.0,
                         help="keep the last stop first while the tour grows by at most "
                         "this share of its length (the entrant's algo.hold)")  # fmt: skip
+    parser.add_argument("--prune", action="store_true",
+                        help="drop the stops the drive between the others makes redundant "
+                        "(the entrant's algo.prune)")  # fmt: skip
     parser.add_argument("--predictors", default="truth",
                         help=f"comma-separated, of {', '.join(PREFIX)}")  # fmt: skip
     parser.add_argument("--completion", type=Path, default=None,
@@ -187,6 +197,8 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--horizon must be ≥ 0 and --cover in (0, 1]")
     if args.hold < 0 or (args.hold and args.keep):
         parser.error("--hold must be ≥ 0, and a kept tour holds no stop")
+    if args.prune and args.keep:
+        parser.error("--prune plans each tour afresh: not with --keep")
     predictors = [v for v in args.predictors.split(",") if v]
     if not set(predictors) <= set(PREFIX):
         parser.error(f"--predictors: of {', '.join(PREFIX)}, not {args.predictors!r}")
@@ -198,7 +210,7 @@ def main(argv: list[str] | None = None) -> None:
     if not args.page_only:
         run(args.family, args.count, horizons, args.cover, args.spacing, args.min_gain,
             out / "episodes.csv", done, args.set, predictors, args.completion,
-            args.keep, args.hold)  # fmt: skip
+            args.keep, args.hold, args.prune)  # fmt: skip
     episodes = pd.read_csv(out / "episodes.csv")
     text = page(episodes, args.family, args.cover, args.spacing, args.min_gain, args.set)
     figure(episodes, args.family, out / "ratios.png", args.set, tour_groups(episodes),

@@ -95,12 +95,16 @@ def test_the_page_orders_routes_by_predictor_then_reach(scripts, tmp_path):
             ("optimistic, horizon=1, kept", "a", 1, 10.0, 4),
             ("optimistic, horizon=1, kept", "b", 1, 20.0, 4),
             ("horizon=2, hold=0.1", "a", 1, 9.0, 6),
-            ("horizon=2, hold=0.1", "b", 1, 18.0, 8)]  # fmt: skip
+            ("horizon=2, hold=0.1", "b", 1, 18.0, 8),
+            ("horizon=2, pruned", "a", 1, 9.0, 6), ("horizon=2, pruned", "b", 1, 17.0, 8),
+            ("horizon=2, hold=0.1, pruned", "a", 1, 9.0, 6),
+            ("horizon=2, hold=0.1, pruned", "b", 1, 16.0, 8)]  # fmt: skip
     episodes = pd.DataFrame(rows, columns=["route", "floorplan", "success", "path_m", "decisions"])
     text = ppr.page(episodes, "rooms", 0.9, 0.25, 20)
     table = [line for line in text.splitlines() if line.startswith("| ")][2:]
     assert [line.split(" |")[0] for line in table] == [
-        "| horizon=2 m", "| horizon=2 m, hold=0.1", "| horizon=inf m",
+        "| horizon=2 m", "| horizon=2 m, hold=0.1", "| horizon=2 m, pruned",
+        "| horizon=2 m, hold=0.1, pruned", "| horizon=inf m",
         "| completion, horizon=2 m", "| optimistic, horizon=1 m, kept",
     ]  # fmt: skip
     assert "| horizon=inf m | 2 | 2/2 | 0.800 (0.800–0.800) | 6 |" in text
@@ -115,6 +119,7 @@ def test_bad_arguments_are_one_line(scripts, tmp_path, capsys):
         (["--horizon", "-1"], "--horizon must be ≥ 0"),
         (["--cover", "0"], "--cover in (0, 1]"),
         (["--keep", "--hold", "0.1"], "a kept tour holds no stop"),
+        (["--keep", "--prune"], "--prune plans each tour afresh"),
     ]:
         with pytest.raises(SystemExit):
             scripts.predicted_plan_route.main([*argv, "--out", str(tmp_path)])

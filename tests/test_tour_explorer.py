@@ -58,6 +58,35 @@ def test_a_held_stop_stays_first_while_it_lengthens_the_tour_by_at_most_hold():
     assert choice._hold(pair, [2, 1, 3], 2) == [2, 1, 3]  # first already
 
 
+def test_pruning_drops_the_stop_the_drive_past_it_makes_redundant():
+    """The robot at (0, 0), stops at (1, 1) and (2, 0): the drive straight to (2, 0) passes
+    the viewpoint (1, 0), which sees what the stop at (1, 1) would, so that stop goes and
+    the route is 2 m, not 2.83. The last stop alone sees its cell: it stays, and so does
+    the first with ``keep_first``, or when nothing on the straight drive sees its cell."""
+    from scipy import sparse
+
+    from mapexplore.agents.tour import Coverage, prune
+
+    xy = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 0.0]])
+    pair = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    # viewpoints: 0 the stop at (1, 1), 1 the stop at (2, 0), 2 the lattice cell (1, 0)
+    legs = {(0, 1): [0], (1, 2): [1], (0, 2): [2, 1]}
+
+    def sees(a, b):
+        return legs[a, b]
+
+    for sees_a, route in (([0], [0, 2]), ([], [0, 1, 2])):  # (1, 0) sees cell a, or nothing
+        vis = sparse.csr_matrix(([1.0] * (2 + len(sees_a)), [0, 1, *sees_a],
+                                 [0, 1, 2, 2 + len(sees_a)]), shape=(3, 2))  # fmt: skip
+        covered = Coverage(vis, np.ones(2, dtype=bool))
+        assert prune([0, 1, 2], pair, sees, covered, need=2) == route
+        assert covered.count == 2 and covered.without([0, 1], []) == 0
+        assert covered.count == 2  # without() leaves the counts as they were
+    vis = sparse.csr_matrix(([1.0] * 3, [0, 1, 0], [0, 1, 2, 3]), shape=(3, 2))
+    covered = Coverage(vis, np.ones(2, dtype=bool))
+    assert prune([0, 1, 2], pair, sees, covered, need=2, keep_first=True) == [0, 1, 2]
+
+
 def test_bad_tour_configs_and_completion_files_are_refused_with_a_message(tmp_path):
     from mapexplore.policies import TourSource
 

@@ -28,6 +28,7 @@ better prediction would give.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -145,6 +146,97 @@ def open_tour(dist: np.ndarray, exact: int = 13) -> list[int]:
     return tour[1:]
 
 
+def prune(route: list[int], pair: np.ndarray, sees, covered, need: float,
+          keep_first: bool = False) -> list[int]:  # fmt: skip
+    """``route`` (point indices from 0, the robot, to the last stop) without the stops the
+    drive between the others makes redundant: while some stop can go with what the route
+    still sees at least ``need``, the one whose leaving saves the most length goes.
+
+    ``pair`` are the points' distances; ``sees(a, b)`` the viewpoints (rows of ``covered``'s
+    matrix) the drive from point ``a`` to point ``b`` passes, the stops' own included at its
+    end; ``covered`` a :class:`Coverage` of the target cells. ``need`` is at most what the
+    whole route sees; with ``keep_first`` the first stop stays."""
+    route = list(route)
+    legs = [sees(a, b) for a, b in itertools.pairwise(route)]
+    for rows in legs:
+        covered.add(rows)
+    need = min(need, covered.count)
+    while len(route) > 1:
+        best, saved = None, 1e-9
+        for i in range(1 + int(keep_first), len(route)):
+            a, b = route[i - 1], route[i]
+            c = route[i + 1] if i + 1 < len(route) else None
+            gain = pair[a, b] + (pair[b, c] - pair[a, c] if c is not None else 0.0)
+            if gain <= saved:
+                continue
+            gone = legs[i - 1] + (legs[i] if c is not None else [])
+            new = sees(a, c) if c is not None else []
+            if covered.without(gone, new) >= need:
+                best, saved = i, gain
+        if best is None:
+            break
+        i = best
+        c = route[i + 1] if i + 1 < len(route) else None
+        gone = legs[i - 1] + (legs[i] if c is not None else [])
+        new = sees(route[i - 1], c) if c is not None else []
+        covered.add(gone, -1)
+        covered.add(new)
+        legs[i - 1 : i + 1] = [new] if c is not None else []
+        del route[i]
+    return route
+
+
+def leg_views(mcps, points, where: dict, step: int):
+    """``sees(a, b)`` for :func:`prune`: the viewpoints (``where``: a lattice cell's
+    viewpoint, the lattice every ``step`` cells) nearest the cells of the path from point
+    ``a`` to point ``b`` (``mcps[a]`` has its costs from ``points[a]``), ``b``'s last."""
+    memo = {}
+
+    def sees(a: int, b: int) -> list[int]:
+        if (a, b) not in memo:
+            path = np.asarray(mcps[a].traceback(points[b]))
+            lattice = np.rint(path / step).astype(np.int64) * step
+            rows = [where.get((int(r), int(c))) for r, c in lattice]
+            end = where.get(tuple(int(v) for v in points[b]))
+            memo[a, b] = [*dict.fromkeys(k for k in rows if k is not None and k != end),
+                          *([end] if end is not None else [])]  # fmt: skip
+        return memo[a, b]
+
+    return sees
+
+
+class Coverage:
+    """How many times the rows of a visibility matrix seen so far see each target cell:
+    :meth:`add` counts rows in (or out, ``sign=-1``), :attr:`count` the target cells seen,
+    :meth:`without` the count with some rows out and others in (left unchanged)."""
+
+    def __init__(self, vis, target: np.ndarray) -> None:
+        self.vis, self.target = vis, target.astype(bool)
+        self.times = np.zeros(vis.shape[1], dtype=np.int32)
+
+    def _cells(self, rows) -> np.ndarray:
+        if not len(rows):
+            return np.zeros(0, dtype=np.int64)
+        v = self.vis
+        return np.concatenate([v.indices[v.indptr[k] : v.indptr[k + 1]] for k in rows])
+
+    def add(self, rows, sign: int = 1) -> None:
+        np.add.at(self.times, self._cells(rows), sign)
+
+    @property
+    def count(self) -> int:
+        return int(np.count_nonzero((self.times > 0) & self.target))
+
+    def without(self, gone, new) -> int:
+        out, into = self._cells(gone), self._cells(new)
+        np.add.at(self.times, out, -1)
+        np.add.at(self.times, into, 1)
+        n = self.count
+        np.add.at(self.times, into, -1)
+        np.add.at(self.times, out, 1)
+        return n
+
+
 def predicted(ternary: np.ndarray, truth, horizon: float, grid):
     """The plan an explorer would plan over: the map's known cells, and its unknown cells
     within ``horizon`` m of a known one as ``truth`` (a plan-like ``free_mask`` and
@@ -204,12 +296,17 @@ class TourChoice(Viewpoints):
     before an episode; needs ``sensor_range`` (m)."""
 
     def setup(self, predictor, horizon: float, cover: float, spacing: float, min_gain: int,
-              exact: int = 9, keep: bool = False, hold: float = 0.0) -> None:  # fmt: skip
+              exact: int = 9, keep: bool = False, hold: float = 0.0,
+              prune: bool = False) -> None:  # fmt: skip
         """``predictor`` maps a ternary SLAM map to a plan-like ``free_mask`` and
         ``wall_mask`` on its cells (the unknown cells take those within ``horizon`` m).
         With ``keep`` the tour is kept between decisions; with ``hold`` > 0 the last stop
         stays first while that lengthens the tour by at most ``hold`` of its length
-        (:meth:`_first_stop`)."""
+        (:meth:`_first_stop`); with ``prune`` the stops the drive between the others makes
+        redundant go (:func:`prune`)."""
+        if keep and prune:
+            raise ValueError("prune plans each tour afresh: it cannot keep one")
+        self.prune = bool(prune)
         self.predictor, self.horizon, self.cover = predictor, float(horizon), float(cover)
         self.keep, self.stops, self.hold = bool(keep), [], float(hold)
         self.spacing, self.min_gain, self.exact = float(spacing), int(min_gain), int(exact)
@@ -241,13 +338,13 @@ class TourChoice(Viewpoints):
             self.goal_view = None
             return FrontierExplorer.candidates(self, ternary, pose)
         area = (np.count_nonzero(ternary == FREE), np.count_nonzero(plan.free_mask))
-        k = self._first_stop(target, worth, dist, (r0, c0), area, d)
+        k = self._first_stop(target, worth, mcp, dist, (r0, c0), area, d)
         self.goal_view, self.goal_cell = k, (int(self.views[k, 0]), int(self.views[k, 1]))
         goal = (int(self.views[k, 0]), int(self.views[k, 1]))
         return Candidates([goal], np.array([d[k]]), np.array([d[k] / res]),
                           np.array([0.0]), mcp)  # fmt: skip
 
-    def _first_stop(self, target, worth, dist, start, area, d) -> int:
+    def _first_stop(self, target, worth, mcp, dist, start, area, d) -> int:
         """The first stop of the shortest open tour from ``start`` through a greedy set
         cover (of ``worth`` viewpoints) of ``cover`` of the ``target`` cells.
 
@@ -267,7 +364,7 @@ class TourChoice(Viewpoints):
         pool = np.flatnonzero(worth)
         unseen, total = target.astype(np.float32), target.sum()
         where = {}  # a cell's viewpoint, for the stops of the last decision
-        if self.keep or self.hold > 0:
+        if self.keep or self.hold > 0 or self.prune:
             where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
         if self.keep:
             kept = [where[q] for q in self.stops if q in where and worth[where[q]]]
@@ -298,10 +395,11 @@ class TourChoice(Viewpoints):
                 if extra:  # a stop of the held tour only
                     index = [*index, k]
         points = [start] + [tuple(self.views[k]) for k in index]
-        pair = np.zeros((len(points), len(points)))
+        pair, mcps = np.zeros((len(points), len(points))), [mcp]
         pair[0] = [dist[q] for q in points]
         for i, pt in enumerate(points[1:], start=1):
-            costs, _ = MCP_Geometric(self._open(*pt), fully_connected=True).find_costs([pt])
+            mcps.append(MCP_Geometric(self._open(*pt), fully_connected=True))
+            costs, _ = mcps[-1].find_costs([pt])
             pair[i] = [costs[q] for q in points]
         pair = np.where(np.isfinite(pair), pair, 1e9)
         pair = np.maximum(pair, pair.T)
@@ -317,6 +415,12 @@ class TourChoice(Viewpoints):
             order = open_tour(fresh, exact=self.exact)
         if held is not None:
             order = self._hold(pair, order, index.index(held) + 1)
+        if self.prune:
+            step = max(1, round(self.spacing / self.grid.resolution))
+            sees = leg_views(mcps, points, where, step)
+            route = prune([0, *order], pair, sees, Coverage(self.vis, target),
+                          self.cover * total, keep_first=held is not None)  # fmt: skip
+            order = route[1:]
         self.stops = [tuple(int(v) for v in self.views[index[i - 1]]) for i in order]
         return int(index[order[0] - 1])
 
@@ -354,6 +458,7 @@ class TourParams(FrontierParams):
     (cells): what a viewpoint must show to be worth a trip. ``exact``: the most stops the
     tour orders exactly (Held-Karp). ``hold``: how much longer (a share of its length) the
     tour may grow by keeping the last stop first; 0 chooses afresh each decision.
+    ``prune``: drop the stops that what the drive between the others sees makes redundant.
     """
 
     gain_scale: float = 0.0
@@ -365,6 +470,7 @@ class TourParams(FrontierParams):
     min_gain: int = 20
     exact: int = 9
     hold: float = 0.0
+    prune: bool = False
 
     def __post_init__(self) -> None:
         if self.horizon < 0 or not 0.0 < self.cover <= 1.0:
@@ -395,7 +501,7 @@ class TourExplorer(TourChoice, FrontierExplorer):
                  params: TourParams, predictor, sensor_range: float) -> None:  # fmt: skip
         self.sensor_range = float(sensor_range)
         self.setup(predictor, params.horizon, params.cover, params.spacing, params.min_gain,
-                   params.exact, hold=params.hold)  # fmt: skip
+                   params.exact, hold=params.hold, prune=params.prune)  # fmt: skip
         super().__init__(grid, robot_radius, max_linear, max_angular, params.frontier())
 
     def reset(self) -> None:
