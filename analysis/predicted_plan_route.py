@@ -197,8 +197,6 @@ def main(argv: list[str] | None = None) -> None:
         parser.error("--horizon must be ≥ 0 and --cover in (0, 1]")
     if args.hold < 0 or (args.hold and args.keep):
         parser.error("--hold must be ≥ 0, and a kept tour holds no stop")
-    if args.prune and args.keep:
-        parser.error("--prune plans each tour afresh: not with --keep")
     predictors = [v for v in args.predictors.split(",") if v]
     if not set(predictors) <= set(PREFIX):
         parser.error(f"--predictors: of {', '.join(PREFIX)}, not {args.predictors!r}")

@@ -119,7 +119,6 @@ def test_bad_arguments_are_one_line(scripts, tmp_path, capsys):
         (["--horizon", "-1"], "--horizon must be ≥ 0"),
         (["--cover", "0"], "--cover in (0, 1]"),
         (["--keep", "--hold", "0.1"], "a kept tour holds no stop"),
-        (["--keep", "--prune"], "--prune plans each tour afresh"),
     ]:
         with pytest.raises(SystemExit):
             scripts.predicted_plan_route.main([*argv, "--out", str(tmp_path)])

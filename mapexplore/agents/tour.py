@@ -304,8 +304,6 @@ class TourChoice(Viewpoints):
         stays first while that lengthens the tour by at most ``hold`` of its length
         (:meth:`_first_stop`); with ``prune`` the stops the drive between the others makes
         redundant go (:func:`prune`)."""
-        if keep and prune:
-            raise ValueError("prune plans each tour afresh: it cannot keep one")
         self.prune = bool(prune)
         self.predictor, self.horizon, self.cover = predictor, float(horizon), float(cover)
         self.keep, self.stops, self.hold = bool(keep), [], float(hold)
@@ -358,7 +356,9 @@ class TourChoice(Viewpoints):
 
         With ``hold``, the last decision's stop, while still worth its trip and not reached,
         stays first unless the shortest tour through it first is longer than ``1 + hold``
-        times the shortest tour."""
+        times the shortest tour. With ``prune``, the tour, kept or not, then loses the stops
+        that the drive between the others makes redundant (:func:`prune`; a held stop
+        stays)."""
         from skimage.graph import MCP_Geometric
 
         pool = np.flatnonzero(worth)
@@ -419,7 +419,7 @@ class TourChoice(Viewpoints):
             step = max(1, round(self.spacing / self.grid.resolution))
             sees = leg_views(mcps, points, where, step)
             route = prune([0, *order], pair, sees, Coverage(self.vis, target),
-                          self.cover * total, keep_first=held is not None)  # fmt: skip
+                          total - left, keep_first=held is not None)  # fmt: skip
             order = route[1:]
         self.stops = [tuple(int(v) for v in self.views[index[i - 1]]) for i in order]
         return int(index[order[0] - 1])
