@@ -62,7 +62,8 @@ def test_pruning_drops_the_stop_the_drive_past_it_makes_redundant():
     """The robot at (0, 0), stops at (1, 1) and (2, 0): the drive straight to (2, 0) passes
     the viewpoint (1, 0), which sees what the stop at (1, 1) would, so that stop goes and
     the route is 2 m, not 2.83. The last stop alone sees its cell: it stays, and so does
-    the first with ``keep_first``, or when nothing on the straight drive sees its cell."""
+    the first with ``keep_first``, or when nothing on the straight drive sees its cell. A
+    route that needs nothing keeps one stop."""
     from scipy import sparse
 
     from mapexplore.agents.tour import Coverage, prune
@@ -85,6 +86,8 @@ def test_pruning_drops_the_stop_the_drive_past_it_makes_redundant():
     vis = sparse.csr_matrix(([1.0] * 3, [0, 1, 0], [0, 1, 2, 3]), shape=(3, 2))
     covered = Coverage(vis, np.ones(2, dtype=bool))
     assert prune([0, 1, 2], pair, sees, covered, need=2, keep_first=True) == [0, 1, 2]
+    # with nothing needed, the stop whose leaving saves most goes, and one stays
+    assert prune([0, 1, 2], pair, sees, Coverage(vis, np.ones(2, dtype=bool)), need=0) == [0, 1]
 
 
 def test_bad_tour_configs_and_completion_files_are_refused_with_a_message(tmp_path):

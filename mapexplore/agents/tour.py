@@ -155,13 +155,13 @@ def prune(route: list[int], pair: np.ndarray, sees, covered, need: float,
     ``pair`` are the points' distances; ``sees(a, b)`` the viewpoints (rows of ``covered``'s
     matrix) the drive from point ``a`` to point ``b`` passes, the stops' own included at its
     end; ``covered`` a :class:`Coverage` of the target cells. ``need`` is at most what the
-    whole route sees; with ``keep_first`` the first stop stays."""
+    whole route sees; one stop at least stays, and with ``keep_first`` the first."""
     route = list(route)
     legs = [sees(a, b) for a, b in itertools.pairwise(route)]
     for rows in legs:
         covered.add(rows)
     need = min(need, covered.count)
-    while len(route) > 1:
+    while len(route) > 2:
         best, saved = None, 1e-9
         for i in range(1 + int(keep_first), len(route)):
             a, b = route[i - 1], route[i]
