@@ -90,6 +90,27 @@ def test_pruning_drops_the_stop_the_drive_past_it_makes_redundant():
     assert prune([0, 1, 2], pair, sees, Coverage(vis, np.ones(2, dtype=bool)), need=0) == [0, 1]
 
 
+def test_a_pruned_kept_tour_keeps_its_goal_first_until_it_is_reached():
+    """Kept stops at viewpoints 3, 7 and 9, the last decision's goal at 7 (cell (5, 5)) 2 m
+    off: pruned, the kept tour takes it first and holds it there; once reached, or
+    unpruned, the tour's own order stands."""
+    from types import SimpleNamespace
+
+    from mapexplore.agents.tour import TourChoice
+
+    choice = TourChoice()
+    choice.params = SimpleNamespace(goal_tolerance=0.3)
+    choice.prune, choice.goal_view, choice.goal_cell = True, 0, (5, 5)
+    where, index, d = {(5, 5): 7}, [3, 7, 9], np.zeros(10)
+    d[7] = 2.0
+    assert choice._goal_first([1, 2, 3], index, where, d) == ([2, 1, 3], True)
+    assert choice._goal_first([3, 1, 2], index, where, d) == ([2, 3, 1], True)
+    d[7] = 0.1  # reached
+    assert choice._goal_first([1, 2, 3], index, where, d) == ([1, 2, 3], False)
+    choice.prune, d[7] = False, 2.0
+    assert choice._goal_first([1, 2, 3], index, where, d) == ([1, 2, 3], False)
+
+
 def test_bad_tour_configs_and_completion_files_are_refused_with_a_message(tmp_path):
     from mapexplore.policies import TourSource
 

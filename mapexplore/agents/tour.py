@@ -356,9 +356,10 @@ class TourChoice(Viewpoints):
 
         With ``hold``, the last decision's stop, while still worth its trip and not reached,
         stays first unless the shortest tour through it first is longer than ``1 + hold``
-        times the shortest tour. With ``prune``, the tour, kept or not, then loses the stops
-        that the drive between the others makes redundant (:func:`prune`; a held stop
-        stays)."""
+        times the shortest tour. With ``prune``, the tour then loses the stops that the
+        drive between the others makes redundant (:func:`prune`; a held stop stays), and
+        its first stop is the goal; a kept tour is kept whole, its pruned stops seen on
+        the way and dropped then as worth no trip."""
         from skimage.graph import MCP_Geometric
 
         pool = np.flatnonzero(worth)
@@ -394,6 +395,7 @@ class TourChoice(Viewpoints):
                 held, extra = k, k not in index
                 if extra:  # a stop of the held tour only
                     index = [*index, k]
+        fixed = held is not None  # the first stop stays, pruned or not
         points = [start] + [tuple(self.views[k]) for k in index]
         pair, mcps = np.zeros((len(points), len(points))), [mcp]
         pair[0] = [dist[q] for q in points]
@@ -410,19 +412,30 @@ class TourChoice(Viewpoints):
                 cost = [pair[route[i], j] + (pair[j, route[i + 1]] - pair[route[i], route[i + 1]]
                          if i + 1 < len(route) else 0.0) for i in range(len(route))]  # fmt: skip
                 order.insert(int(np.argmin(cost)), j)
+            order, fixed = self._goal_first(order, index, where, d)
         else:
             fresh = pair[:-1, :-1] if extra else pair
             order = open_tour(fresh, exact=self.exact)
         if held is not None:
             order = self._hold(pair, order, index.index(held) + 1)
+        first = order[0]
         if self.prune:
             step = max(1, round(self.spacing / self.grid.resolution))
-            sees = leg_views(mcps, points, where, step)
-            route = prune([0, *order], pair, sees, Coverage(self.vis, target),
-                          total - left, keep_first=held is not None)  # fmt: skip
-            order = route[1:]
+            route = prune([0, *order], pair, leg_views(mcps, points, where, step),
+                          Coverage(self.vis, target), total - left, fixed)  # fmt: skip
+            first, order = route[1], order if self.keep else route[1:]  # a kept tour stays whole
         self.stops = [tuple(int(v) for v in self.views[index[i - 1]]) for i in order]
-        return int(index[order[0] - 1])
+        return int(index[first - 1])
+
+    def _goal_first(self, order: list[int], index: list[int], where: dict, d):
+        """A pruned kept tour's ``order`` with the last decision's goal first while it is
+        kept and not reached: the drive to it sees what pruning counted on, so a stop it
+        passed by is no cause to turn back. Also whether it is first."""
+        k = where.get(self.goal_cell) if self.prune and self.goal_view is not None else None
+        if k is None or k not in index or d[k] < self.params.goal_tolerance:
+            return order, False
+        j = index.index(k) + 1
+        return [j, *(o for o in order if o != j)], True
 
     def _hold(self, pair: np.ndarray, order: list[int], h: int) -> list[int]:
         """``order``, or the shortest tour through its stops with stop ``h`` first when that
