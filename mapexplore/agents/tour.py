@@ -186,6 +186,19 @@ def prune(route: list[int], pair: np.ndarray, sees, covered, need: float,
     return route
 
 
+def insert(pair: np.ndarray, order: list[int], new) -> list[int]:
+    """``order`` (points from 1, the open route from point 0) with each point of ``new`` in
+    turn put where it lengthens the route least (cheapest insertion); ``pair`` the points'
+    distances."""
+    order = list(order)
+    for j in new:
+        route = [0, *order]
+        cost = [pair[route[i], j] + (pair[j, route[i + 1]] - pair[route[i], route[i + 1]]
+                 if i + 1 < len(route) else 0.0) for i in range(len(route))]  # fmt: skip
+        order.insert(int(np.argmin(cost)), j)
+    return order
+
+
 def leg_views(mcps, points, where: dict, step: int):
     """``sees(a, b)`` for :func:`prune`: the viewpoints (``where``: a lattice cell's
     viewpoint, the lattice every ``step`` cells) nearest the cells of the path from point
@@ -406,12 +419,7 @@ class TourChoice(Viewpoints):
         pair = np.where(np.isfinite(pair), pair, 1e9)
         pair = np.maximum(pair, pair.T)
         if kept:
-            order = list(range(1, len(kept) + 1))
-            for j in range(len(kept) + 1, len(points)):  # cheapest insertion
-                route = [0, *order]
-                cost = [pair[route[i], j] + (pair[j, route[i + 1]] - pair[route[i], route[i + 1]]
-                         if i + 1 < len(route) else 0.0) for i in range(len(route))]  # fmt: skip
-                order.insert(int(np.argmin(cost)), j)
+            order = insert(pair, list(range(1, len(kept) + 1)), range(len(kept) + 1, len(points)))
             order, fixed = self._goal_first(order, index, where, d)
         else:
             fresh = pair[:-1, :-1] if extra else pair
