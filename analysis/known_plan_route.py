@@ -56,7 +56,7 @@ from rollout_bound import (
 )
 
 from mapexplore.agents.frontier import Candidates, traversal_costs
-from mapexplore.agents.tour import Coverage, Viewpoints, leg_views, open_tour, prune, visibility
+from mapexplore.agents.tour import Viewpoints, open_tour, visibility
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
 
 
@@ -82,7 +82,6 @@ class KnownPlan(Viewpoints, Scripted):
         of the free cells, in the order of the shortest open tour from ``start_xy``; with
         ``pruned``, without the stops that what the drive between the others sees makes
         redundant (:func:`~mapexplore.agents.tour.prune`)."""
-        from skimage.graph import MCP_Geometric
 
         seen = np.zeros(self.vis.shape[1], dtype=np.float32)
         total, chosen = self.vis.sum(axis=0).A1 > 0, []
@@ -92,19 +91,10 @@ class KnownPlan(Viewpoints, Scripted):
             seen = np.maximum(seen, self.vis[k].toarray().reshape(-1))
         r0, c0 = self.grid.world_to_cell(*start_xy)
         points = [(r0, c0)] + [tuple(int(v) for v in self.views[k]) for k in chosen]
-        dist, mcps = np.zeros((len(points), len(points))), []
-        for i, pt in enumerate(points):
-            mcps.append(MCP_Geometric(self._open(*pt), fully_connected=True))
-            d, _ = mcps[-1].find_costs([pt])
-            dist[i] = [d[q] for q in points]
-        dist = np.where(np.isfinite(dist), dist, 1e9)
-        dist = np.maximum(dist, dist.T)
+        dist, mcps = self.pairs(points)
         order = open_tour(dist)
         if pruned:
-            where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
-            step = max(1, round(self.spacing / self.grid.resolution))
-            sees, covered = leg_views(mcps, points, where, step), Coverage(self.vis, total)
-            order = prune([0, *order], dist, sees, covered, cover * total.sum())[1:]
+            order = self.pruned([0, *order], dist, mcps, points, total, cover * total.sum())[1:]
         self.tour = [chosen[i - 1] for i in order]
 
     def candidates(self, ternary: np.ndarray, pose: np.ndarray) -> Candidates | None:

@@ -279,7 +279,8 @@ class Viewpoints:
     ``views[goal_view]`` and chooses again when the frontier explorer would (arrival,
     ``planner_every`` steps, a blocked path) or when the goal would show fewer than
     ``min_gain`` unknown cells. Needs ``views``, ``vis`` (:func:`visibility`), ``cost`` (the
-    traversal costs its paths are planned on) and ``min_gain``; counts ``decisions``."""
+    traversal costs its paths are planned on) and ``min_gain`` (:meth:`pruned` also
+    ``spacing`` and ``grid``); counts ``decisions``."""
 
     def _open(self, r0: int, c0: int) -> np.ndarray:
         """``cost`` with the cells around ``(r0, c0)`` passable, so that the robot may leave
@@ -288,6 +289,36 @@ class Viewpoints:
         near = cost[r0 - rad : r0 + rad + 1, c0 - rad : c0 + rad + 1]
         near[~np.isfinite(near)] = 1.0 + self.params.wall_cost
         return cost
+
+    def lattice(self) -> dict:
+        """Each viewpoint's index by its cell."""
+        return {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
+
+    def pairs(self, points, mcp=None, dist=None):
+        """The path lengths between ``points`` (cells; symmetric, 1e9 where there is no
+        path) and each point's ``MCP_Geometric``; ``mcp`` and its costs ``dist`` may stand
+        in for the first point's."""
+        from skimage.graph import MCP_Geometric
+
+        pair, mcps = np.zeros((len(points), len(points))), []
+        for i, pt in enumerate(points):
+            if i or mcp is None:
+                mcp = MCP_Geometric(self._open(*pt), fully_connected=True)
+                dist, _ = mcp.find_costs([pt])
+            mcps.append(mcp)
+            pair[i] = [dist[q] for q in points]
+        pair = np.where(np.isfinite(pair), pair, 1e9)
+        return np.maximum(pair, pair.T), mcps
+
+    def pruned(self, route, pair, mcps, points, target, need: float, keep_first=False,
+               where=None) -> list[int]:  # fmt: skip
+        """:func:`prune` of ``route`` over ``points`` (:meth:`pairs`' ``pair`` and ``mcps``),
+        the drives seeing the viewpoints of the lattice every ``spacing`` m (``where``:
+        :meth:`lattice`), of the ``target`` cells at least ``need``."""
+        where = self.lattice() if where is None else where
+        step = max(1, round(self.spacing / self.grid.resolution))
+        return prune(route, pair, leg_views(mcps, points, where, step),
+                     Coverage(self.vis, target), need, keep_first)  # fmt: skip
 
     def gains(self, ternary: np.ndarray, views=slice(None)) -> np.ndarray:
         """The unknown cells each viewpoint (of ``views``) would see."""
@@ -373,13 +404,12 @@ class TourChoice(Viewpoints):
         drive between the others makes redundant (:func:`prune`; a held stop stays), and
         its first stop is the goal; a kept tour is kept whole, its pruned stops seen on
         the way and dropped then as worth no trip."""
-        from skimage.graph import MCP_Geometric
 
         pool = np.flatnonzero(worth)
         unseen, total = target.astype(np.float32), target.sum()
         where = {}  # a cell's viewpoint, for the stops of the last decision
         if self.keep or self.hold > 0 or self.prune:
-            where = {(int(r), int(c)): k for k, (r, c) in enumerate(self.views)}
+            where = self.lattice()
         if self.keep:
             kept = [where[q] for q in self.stops if q in where and worth[where[q]]]
             for k in kept:
@@ -410,14 +440,7 @@ class TourChoice(Viewpoints):
                     index = [*index, k]
         fixed = held is not None  # the first stop stays, pruned or not
         points = [start] + [tuple(self.views[k]) for k in index]
-        pair, mcps = np.zeros((len(points), len(points))), [mcp]
-        pair[0] = [dist[q] for q in points]
-        for i, pt in enumerate(points[1:], start=1):
-            mcps.append(MCP_Geometric(self._open(*pt), fully_connected=True))
-            costs, _ = mcps[-1].find_costs([pt])
-            pair[i] = [costs[q] for q in points]
-        pair = np.where(np.isfinite(pair), pair, 1e9)
-        pair = np.maximum(pair, pair.T)
+        pair, mcps = self.pairs(points, mcp, dist)
         if kept:
             order = insert(pair, list(range(1, len(kept) + 1)), range(len(kept) + 1, len(points)))
             order, fixed = self._goal_first(order, index, where, d)
@@ -428,9 +451,8 @@ class TourChoice(Viewpoints):
             order = self._hold(pair, order, index.index(held) + 1)
         first = order[0]
         if self.prune:
-            step = max(1, round(self.spacing / self.grid.resolution))
-            route = prune([0, *order], pair, leg_views(mcps, points, where, step),
-                          Coverage(self.vis, target), total - left, fixed)  # fmt: skip
+            route = self.pruned([0, *order], pair, mcps, points, target, total - left, fixed,
+                                where)  # fmt: skip
             first, order = route[1], order if self.keep else route[1:]  # a kept tour stays whole
         self.stops = [tuple(int(v) for v in self.views[index[i - 1]]) for i in order]
         return int(index[first - 1])
