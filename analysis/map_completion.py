@@ -4,7 +4,9 @@ cells hold (free, wall, or outside the plan), trained on the generator's train p
     python analysis/map_completion.py collect --family rooms --plans 0:300 \
         --out runs/completion/rooms [--set env.lidar.max_range=2]
     python analysis/map_completion.py fit --data runs/completion/rooms [MORE ...] \
-        --out analysis/weights/completion.pt [--epochs 6 --seed 0]
+        --out analysis/weights/completion.pt [--epochs 6 --seed 0 --wall-weight 1]
+    python analysis/map_completion.py check --data runs/completion/rooms_check \
+        --completion analysis/weights/completion.pt [--wall-weights 1 2 4]
 
 ``collect`` runs nearest frontier once on each plan (the known-plan routes' protocol,
 ``analysis/known_plan_route.py``) and keeps the SLAM map every ``--every`` control steps with
@@ -19,7 +21,10 @@ coarse cell is a wall where any of its fine cells is, else free where any is, el
 and cut to a ``--crop`` window around a scored cell, with the plans of every 10th index held
 out as check (whole maps). It prints each epoch's check figures (loss, accuracy against
 calling every cell free, each class's recall) and writes the epoch of least check loss to
-``--out`` as soon as it is made. The network and its loader for the tours
+``--out`` as soon as it is made; ``--wall-weight`` weighs the wall cells' loss. ``check``
+prints a fit's figures over every plan of collected folders (with each class's precision),
+its classes chosen with each of ``--wall-weights`` (``algo.wall_weight``: a wall is called
+where its probability times the weight is the largest). The network and its loader for the tours
 (:class:`~mapexplore.agents.completion.Completion`: ``algo=completion_tour`` and
 ``analysis/predicted_plan_route.py --completion``) are in ``mapexplore/agents/completion.py``.
 """
@@ -40,7 +45,15 @@ from torch import nn
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rollout_bound import add_set_arg, config, drive, hold_protocol, make
 
-from mapexplore.agents.completion import CLASSES, CompletionNet, coarsen, one_hot
+from mapexplore.agents.completion import (
+    CLASSES,
+    Completion,
+    CompletionNet,
+    choose,
+    coarsen,
+    one_hot,
+)
+from mapexplore.errors import CheckpointError
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
 
 
@@ -165,13 +178,17 @@ def batches(plans, reach: float, cell: float, size: int, rng, augment: bool, sid
         yield xb, yb
 
 
-def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> dict[str, float]:
-    """Over the scored cells of ``plans``: the mean cross-entropy (``loss``), the share
-    classed right (``accuracy``), each class's share (``share_free`` is the accuracy of
-    calling every cell free) and the share of each class's cells classed right
-    (``recall_free``, ...)."""
+def evaluate(net: CompletionNet, plans, reach: float, cell: float,
+             wall_weight: float = 1.0) -> dict[str, float]:  # fmt: skip
+    """Over the scored cells of ``plans``, each cell's class chosen with ``wall_weight``
+    (:func:`~mapexplore.agents.completion.choose`): the mean cross-entropy (``loss``), the
+    share classed right (``accuracy``), each class's share (``share_free`` is the accuracy
+    of calling every cell free), the share of each class's cells classed right
+    (``recall_free``, ...) and of the cells called each class that are
+    (``precision_free``, ...)."""
     loss = 0.0
     count, right = torch.zeros(len(CLASSES)), torch.zeros(len(CLASSES))
+    called = torch.zeros(len(CLASSES))
     net.eval()
     with torch.no_grad():
         for xb, yb in batches(plans, reach, cell, 16, np.random.default_rng(0), False):
@@ -179,7 +196,9 @@ def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> dict[str, 
             scored = yb != -100
             if scored.any():
                 loss += float(nn.functional.cross_entropy(logits, yb, reduction="sum"))
-                truth, hit = yb[scored], (logits.argmax(1) == yb)[scored]
+                guess = choose(logits, wall_weight)
+                truth, hit = yb[scored], (guess == yb)[scored]
+                called += torch.bincount(guess[scored], minlength=len(CLASSES))
                 count += torch.bincount(truth, minlength=len(CLASSES))
                 right += torch.bincount(truth[hit], minlength=len(CLASSES))
     net.train()
@@ -188,6 +207,7 @@ def evaluate(net: CompletionNet, plans, reach: float, cell: float) -> dict[str, 
     for k, name in enumerate(CLASSES):
         out[f"share_{name}"] = float(count[k]) / total
         out[f"recall_{name}"] = float(right[k]) / max(float(count[k]), 1.0)
+        out[f"precision_{name}"] = float(right[k]) / max(float(called[k]), 1.0)
     return out
 
 
@@ -199,7 +219,10 @@ def report(epoch: int, m: dict[str, float]) -> str:
 
 
 def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width: int,
-        depth: int, lr: float, size: int, side: int = 0, threads: int = 1) -> None:  # fmt: skip
+        depth: int, lr: float, size: int, side: int = 0, threads: int = 1,
+        wall_weight: float = 1.0) -> None:  # fmt: skip
+    """Fit a :class:`CompletionNet`; ``wall_weight`` weighs the wall cells' loss against
+    the others' (1: plain cross-entropy)."""
     from tqdm import tqdm
 
     torch.set_num_threads(threads)
@@ -209,6 +232,8 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
     cell = 0.05 * factor
     net = CompletionNet(width, depth)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
+    weight = torch.ones(len(CLASSES))
+    weight[CLASSES.index("wall")] = wall_weight
     best = math.inf
     print(report(0, evaluate(net, check, reach, cell)), flush=True)
     n_maps = sum(len(m) for m, _ in train)
@@ -216,7 +241,7 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
         bar = tqdm(batches(train, reach, cell, size, rng, True, side), total=-(-n_maps // size),
                    desc=f"epoch {epoch}", leave=False)  # fmt: skip
         for xb, yb in bar:
-            loss = nn.functional.cross_entropy(net(xb), yb)
+            loss = nn.functional.cross_entropy(net(xb), yb, weight=weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -229,9 +254,39 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
             part = out.with_name(out.name + ".part")
             torch.save({"state_dict": net.state_dict(), "width": width, "depth": depth,
                         "factor": factor, "reach": reach, "check": m, "epoch": epoch,
-                        "seed": seed}, part)  # fmt: skip
+                        "seed": seed, "wall_weight": wall_weight}, part)  # fmt: skip
             part.replace(out)
             print(f"kept epoch {epoch}: {out}", flush=True)
+
+
+# ---------------------------------------------------------------------------- check
+def check(data: list[Path], completion: Path, weights: list[float], reach: float) -> list[dict]:
+    """:func:`evaluate`'s figures for a fitted ``completion`` over every plan of the
+    collected ``data`` folders, one row a wall weight."""
+    plans, factors = [], set()
+    for folder in data:
+        for f in sorted(folder.glob("*.npz")):
+            if not f.name.endswith(".part.npz"):
+                blob = np.load(f)
+                factors.add(int(blob["factor"]))
+                plans.append((blob["maps"], blob["truth"]))
+    if not plans:
+        raise SystemExit(f"{', '.join(map(str, data))}: no collected maps")
+    try:
+        fitted = Completion(completion)
+    except CheckpointError as exc:
+        raise SystemExit(str(exc)) from None
+    if factors != {fitted.factor}:
+        raise SystemExit(f"{completion}'s cells are not the collected maps' cells")
+    rows = []
+    for weight in weights:
+        m = evaluate(fitted.net, plans, reach, 0.05 * fitted.factor, weight)
+        rows.append({"wall_weight": weight, **m})
+        print(f"wall weight {weight:g}: accuracy {m['accuracy']:.3f}; recall "
+              + ", ".join(f"{n} {m[f'recall_{n}']:.3f}" for n in CLASSES)
+              + "; precision " + ", ".join(f"{n} {m[f'precision_{n}']:.3f}" for n in CLASSES),
+              flush=True)  # fmt: skip
+    return rows
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -239,7 +294,7 @@ def main(argv: list[str] | None = None) -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     c = sub.add_parser("collect", help="SLAM maps and truth from nearest-frontier episodes")
     c.add_argument("--family", default="rooms")
-    c.add_argument("--plans", default="0:300", help="train plan indices START:STOP")
+    c.add_argument("--plans", default="0:300", help="train plan indices START:STOP[:STEP]")
     c.add_argument("--every", type=int, default=25, help="control steps between maps")
     c.add_argument("--cell", type=float, default=0.1, help="the kept maps' cell (m)")
     c.add_argument("--out", type=Path, required=True)
@@ -256,25 +311,40 @@ def main(argv: list[str] | None = None) -> None:
     f.add_argument("--batch", type=int, default=16)
     f.add_argument("--crop", type=int, default=64, help="training windows' side (cells; 0: whole)")
     f.add_argument("--threads", type=int, default=1, help="torch threads")
+    f.add_argument("--wall-weight", type=float, default=1.0,
+                   help="the wall cells' loss weight against the others'")  # fmt: skip
+    k = sub.add_parser("check", help="a fitted completion's figures on collected maps")
+    k.add_argument("--data", type=Path, nargs="+", required=True, help="collected folders")
+    k.add_argument("--completion", type=Path, required=True, help="a fit's file")
+    k.add_argument("--wall-weights", type=float, nargs="+", default=[1.0])
+    k.add_argument("--reach", type=float, default=3.0, help="scored cells' reach (m)")
     args = parser.parse_args(argv)
-    if args.command == "collect":
+    if args.command == "check":
+        if min(args.wall_weights) <= 0:
+            parser.error("--wall-weights must be > 0")
+        check(args.data, args.completion, args.wall_weights, args.reach)
+    elif args.command == "collect":
         try:
-            start, stop = (int(v) for v in args.plans.split(":"))
-        except ValueError:
-            parser.error(f"--plans: START:STOP, not {args.plans!r}")
+            plans = range(*(int(v) for v in args.plans.split(":")))
+        except (TypeError, ValueError):
+            parser.error(f"--plans: START:STOP[:STEP], not {args.plans!r}")
+        if args.plans.count(":") not in (1, 2):
+            parser.error(f"--plans: START:STOP[:STEP], not {args.plans!r}")
         if args.every < 1 or args.cell < 0.05:
             parser.error("--every must be ≥ 1 and --cell ≥ 0.05 m (the map's cell)")
         have = args.out.is_dir() and any(args.out.glob("*.npz"))
         hold_protocol(parser, args.out, args.set, reads=have, writes=False)
         args.out.mkdir(parents=True, exist_ok=True)
         hold_protocol(parser, args.out, args.set, reads=False, writes=True)
-        collect(args.family, range(start, stop), args.every, args.cell, args.out, args.set)
+        collect(args.family, plans, args.every, args.cell, args.out, args.set)
     else:
         for folder in args.data:
             if not folder.is_dir():
                 parser.error(f"--data: {folder} is not a folder of collected maps")
+        if args.wall_weight <= 0:
+            parser.error("--wall-weight must be > 0")
         fit(args.data, args.out, args.epochs, args.seed, args.reach, args.width, args.depth,
-            args.lr, args.batch, args.crop, args.threads)  # fmt: skip
+            args.lr, args.batch, args.crop, args.threads, args.wall_weight)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -123,9 +123,11 @@ class TourSource:
         params = OmegaConf.to_container(cfg.algo, resolve=True)
         params.pop("name", None)
         params = build_dataclass(TourParams, params, "algo")
-        if self.loaded != params.completion:  # a file's network, loaded once for all plans
-            self.predictor = Completion(params.completion) if params.completion else Optimistic()
-            self.loaded = params.completion
+        key = (params.completion, params.wall_weight)
+        if self.loaded != key:  # a file's network, loaded once for all plans
+            self.predictor = (Completion(params.completion, params.wall_weight)
+                              if params.completion else Optimistic())  # fmt: skip
+            self.loaded = key
         env = make_env(cfg, seed=seed, emit_map=True)
         sim = make_sim_params(OmegaConf.to_container(cfg.env, resolve=True))
         explorer = TourExplorer(env.base_env.plan.grid, sim.robot.radius, sim.robot.max_linear,

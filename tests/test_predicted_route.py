@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 import torch
 
-from mapexplore.agents.completion import Completion
-from mapexplore.agents.tour import predicted, visibility
+from mapexplore.agents.completion import Completion, choose
+from mapexplore.agents.tour import TourParams, predicted, visibility
 from mapexplore.slam.grid import FREE, OCCUPIED, UNKNOWN
 
 from conftest import ROOT  # isort: skip
@@ -126,14 +126,21 @@ def test_bad_arguments_are_one_line(scripts, tmp_path, capsys):
     for argv, says in [
         (["collect", "--plans", "3", "--out", str(tmp_path)], "--plans: START:STOP"),
         (["fit", "--data", str(tmp_path / "none"), "--out", "x.pt"], "is not a folder"),
+        (["fit", "--data", str(tmp_path), "--out", "x.pt", "--wall-weight", "0"],
+         "--wall-weight must be > 0"),
+        (["check", "--data", str(tmp_path), "--completion", "x.pt", "--wall-weights", "1",
+          "-2"], "--wall-weights must be > 0"),
+        (["check", "--data", str(tmp_path), "--completion", str(tmp_path / "x.pt")],
+         "no collected maps"),
+        (["collect", "--plans", "0:9:0", "--out", str(tmp_path)], "--plans: START:STOP[:STEP]"),
         (["collect", "--plans", "0:1", "--out", str(tmp_path / "maps"), "--set",
           "env.lidar.max_range=2"], "was made with --set (none), not env.lidar.max_range=2"),
     ]:  # fmt: skip
         (tmp_path / "maps").mkdir(exist_ok=True)
         (tmp_path / "maps" / "0.npz").write_bytes(b"")  # collected without --set
-        with pytest.raises(SystemExit):
+        with pytest.raises(SystemExit) as exc:
             scripts.map_completion.main(argv)
-        assert says in capsys.readouterr().err
+        assert says in capsys.readouterr().err + str(exc.value.code)
 
 
 def test_coarse_cells_keep_walls_first_and_the_net_keeps_any_map_size(scripts):
@@ -174,6 +181,9 @@ def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
     out = tmp_path / "completion.pt"
     mc.fit([tmp_path], out, epochs=30, seed=0, reach=3.0, width=8, depth=2, lr=3e-3, size=8)
     completion = Completion(out)
+    plain, every = mc.check([tmp_path], out, [1.0, 1e12], 3.0)
+    assert plain["accuracy"] > 0.8 and plain["precision_wall"] > 0.8, plain
+    assert every["recall_wall"] == 1.0 and every["accuracy"] == pytest.approx(every["share_wall"])
     truth, ternary = _box(36, 44)  # fine cells; coarse 18 x 22
     classes = completion.classes(ternary)
     unknown = ternary == UNKNOWN
@@ -188,6 +198,16 @@ def test_a_completion_learns_to_close_a_room_and_fills_a_map(scripts, tmp_path):
     assert list(rows.index) == ["nearest", "completion completion, horizon=1, kept"]
     assert rows["success"].all()  # a tour over its prediction maps the plan to C
     assert rows["decisions"].iloc[1] < rows["decisions"].iloc[0]  # one per tour stop
+
+
+def test_a_wall_weight_calls_a_wall_where_it_is_that_much_less_likely():
+    logits = torch.log(torch.tensor([0.5, 0.2, 0.3]))[:, None, None].expand(3, 2, 2)
+    assert (choose(logits) == 0).all() and (choose(logits, 2.0) == 0).all()
+    assert (choose(logits, 2.6) == 1).all() and (choose(logits[None], 2.6) == 1).all()
+    with pytest.raises(ValueError, match="wall_weight"):
+        Completion("no-such-file.pt", wall_weight=0.0)
+    with pytest.raises(ValueError, match="wall_weight"):
+        TourParams(wall_weight=-1.0)
 
 
 def test_the_compiled_visibility_is_the_ray_by_ray_one():

@@ -85,13 +85,27 @@ class CompletionNet(nn.Module):
 KEYS = ("state_dict", "width", "depth", "factor")
 
 
+def choose(logits: torch.Tensor, wall_weight: float = 1.0) -> torch.Tensor:
+    """Each cell's class from its logits (class on dim ``-3``): the most likely once the
+    wall's probability is multiplied by ``wall_weight`` (1: the most likely class; 4 calls
+    a wall where it is a quarter as likely as the likeliest class)."""
+    if wall_weight != 1.0:
+        logits = logits.clone()
+        logits[..., CLASSES.index("wall"), :, :] += float(np.log(wall_weight))
+    return logits.argmax(-3)
+
+
 class Completion:
     """A fitted :class:`CompletionNet` (a file of ``analysis/map_completion.py fit``) as a
     predictor: called with a ternary SLAM map, it returns a plan-like namespace
-    (``free_mask``, ``wall_mask``) on the map's own cells. A file that is not one is a
+    (``free_mask``, ``wall_mask``) on the map's own cells, each cell's class chosen with
+    ``wall_weight`` (:func:`choose`). A file that is not one is a
     :class:`~mapexplore.errors.CheckpointError`."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, wall_weight: float = 1.0) -> None:
+        if not wall_weight > 0:
+            raise ValueError(f"wall_weight must be > 0, not {wall_weight}")
+        self.wall_weight = float(wall_weight)
         path = Path(path)
         if not path.is_file():
             raise CheckpointError(f"{path}: no such file (a map_completion.py fit's output)")
@@ -116,7 +130,7 @@ class Completion:
         """The most likely class of each fine cell of ``ternary``."""
         with torch.no_grad():
             logits = self.net(one_hot(coarsen(ternary, self.factor))[None])[0]
-        best = logits.argmax(0).numpy()
+        best = choose(logits, self.wall_weight).numpy()
         fine = np.repeat(np.repeat(best, self.factor, axis=0), self.factor, axis=1)
         return fine[: ternary.shape[0], : ternary.shape[1]]
 

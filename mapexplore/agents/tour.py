@@ -502,6 +502,8 @@ class TourParams(FrontierParams):
     tour orders exactly (Held-Karp). ``hold``: how much longer (a share of its length) the
     tour may grow by keeping the last stop first; 0 chooses afresh each decision.
     ``prune``: drop the stops that what the drive between the others sees makes redundant.
+    ``wall_weight``: the completion calls a wall where its probability times this is the
+    largest (1: the most likely class; :func:`~mapexplore.agents.completion.choose`).
     """
 
     gain_scale: float = 0.0
@@ -514,14 +516,15 @@ class TourParams(FrontierParams):
     exact: int = 9
     hold: float = 0.0
     prune: bool = False
+    wall_weight: float = 1.0
 
     def __post_init__(self) -> None:
         if self.horizon < 0 or not 0.0 < self.cover <= 1.0:
             raise ValueError("horizon must be ≥ 0 and cover in (0, 1]")
         if self.spacing <= 0 or self.min_gain < 1 or self.exact < 1:
             raise ValueError("spacing must be > 0, min_gain and exact at least 1")
-        if self.hold < 0:
-            raise ValueError("hold must be ≥ 0")
+        if self.hold < 0 or not self.wall_weight > 0:
+            raise ValueError("hold must be ≥ 0 and wall_weight > 0")
 
     def frontier(self) -> FrontierParams:
         """The frontier explorer's share of these parameters."""
