@@ -111,13 +111,33 @@ def test_a_pruned_kept_tour_keeps_its_goal_first_until_it_is_reached():
     assert choice._goal_first([1, 2, 3], index, where, d) == ([1, 2, 3], False)
 
 
+def test_a_tour_with_a_cost_of_going_on_ends_where_going_on_is_cheap():
+    """Stops at -1 and 2 m on a line from the robot: the shortest open tour takes -1 first
+    (4 m); with going on from 2 m costing 10 and from -1 m nothing it ends at -1 m (5 m),
+    exactly (Held-Karp) and by 2-opt."""
+    from mapexplore.agents.tour import open_tour
+
+    x = np.array([0.0, -1.0, 2.0])
+    pair = np.abs(x[:, None] - x[None])
+    end = np.array([10.0, 0.0, 10.0])
+    for exact in (9, 1):
+        assert open_tour(pair, exact) == [1, 2]
+        assert open_tour(pair, exact, end=end) == [2, 1]
+        assert open_tour(pair, exact, end=np.zeros(3)) == [1, 2]
+    assert open_tour(pair[:1, :1], end=end[:1]) == []
+
+
 def test_bad_tour_configs_and_completion_files_are_refused_with_a_message(tmp_path):
     from mapexplore.policies import TourSource
 
     with pytest.raises(ConfigError, match="cover in"):
         TourSource().make(cfg("algo=completion_tour", "algo.cover=1.5"), 0)
-    with pytest.raises(ConfigError, match="hold must be"):
+    with pytest.raises(ConfigError, match="hold and onward must be"):
         TourSource().make(cfg("algo=completion_tour", "algo.hold=-0.1"), 0)
+    with pytest.raises(ConfigError, match="onward must be"):
+        TourSource().make(cfg("algo=completion_tour", "algo.onward=-1"), 0)
+    with pytest.raises(ConfigError, match="wall_weight > 0"):
+        TourSource().make(cfg("algo=completion_tour", "algo.wall_weight=0"), 0)
     with pytest.raises(CheckpointError, match="no such file"):
         TourSource().make(cfg("algo=completion_tour", f"algo.completion={tmp_path}/no.pt"), 0)
     torch.save({"agent": {}}, tmp_path / "agent.pt")

@@ -108,34 +108,50 @@ def _cast(views, dr, dc, free, wall):
     return counts, cells[:at].copy()
 
 
-def open_tour(dist: np.ndarray, exact: int = 13) -> list[int]:
+def open_tour(dist: np.ndarray, exact: int = 13, end=None) -> list[int]:
     """The shortest path from point 0 through every other point of the distance matrix
-    ``dist`` (Held-Karp; nearest neighbour then 2-opt beyond ``exact`` stops), without 0."""
+    ``dist`` (Held-Karp; nearest neighbour then 2-opt beyond ``exact`` stops), without 0.
+    ``end``: each point's cost of going on from it once the path is done, added to the
+    path's length at its last point."""
+    if end is not None and len(dist) > 1:
+        n = len(dist)
+        full = np.zeros((n + 1, n + 1))
+        full[:n, :n], full[:n, n], full[n, :n] = dist, end, end
+        return _ending(full, exact)
+    return _ending(dist, exact, fixed=False)
+
+
+def _ending(dist: np.ndarray, exact: int, fixed: bool = True) -> list[int]:
+    """:func:`open_tour` of ``dist``, its last point last when ``fixed`` (and not returned)."""
     n = len(dist)
-    if n <= 1:
+    if n <= 1 or (fixed and n == 2):
         return []
-    if n <= exact + 1:
-        best = {(1 << (j - 1), j): (dist[0, j], [j]) for j in range(1, n)}
-        for _ in range(2, n):
+    last = n - 1 if fixed else None
+    if n <= exact + 1 + int(fixed):
+        best = {(1 << (j - 1), j): (dist[0, j], [j]) for j in range(1, n) if j != last}
+        for step in range(2, n):
             nxt = {}
             for (mask, j), (cost, path) in best.items():
                 for m in range(1, n):
-                    if mask & (1 << (m - 1)):
+                    if mask & (1 << (m - 1)) or (m == last and step < n - 1):
                         continue
                     key, c = (mask | (1 << (m - 1)), m), cost + dist[j, m]
                     if key not in nxt or c < nxt[key][0]:
                         nxt[key] = (c, [*path, m])
             best = nxt
-        return min(best.values())[1]
-    tour, left = [0], set(range(1, n))
+        path = min(best.values())[1]
+        return path[:-1] if fixed else path
+    tour, left = [0], set(range(1, n)) - {last}
     while left:
         tour.append(min(left, key=lambda m: dist[tour[-1], m]))
         left.discard(tour[-1])
+    if fixed:
+        tour.append(last)
     better = True
     while better:
         better = False
         for i in range(1, n - 1):
-            for j in range(i + 1, n):
+            for j in range(i + 1, n - int(fixed)):
                 a, b, c = tour[i - 1], tour[i], tour[j]
                 d = tour[j + 1] if j + 1 < n else None
                 old = dist[a, b] + (dist[c, d] if d is not None else 0.0)
@@ -143,7 +159,7 @@ def open_tour(dist: np.ndarray, exact: int = 13) -> list[int]:
                 if new < old - 1e-9:
                     tour[i : j + 1] = tour[i : j + 1][::-1]
                     better = True
-    return tour[1:]
+    return tour[1:-1] if fixed else tour[1:]
 
 
 def prune(route: list[int], pair: np.ndarray, sees, covered, need: float,
@@ -341,14 +357,15 @@ class TourChoice(Viewpoints):
 
     def setup(self, predictor, horizon: float, cover: float, spacing: float, min_gain: int,
               exact: int = 9, keep: bool = False, hold: float = 0.0,
-              prune: bool = False) -> None:  # fmt: skip
+              prune: bool = False, onward: float = 0.0) -> None:  # fmt: skip
         """``predictor`` maps a ternary SLAM map to a plan-like ``free_mask`` and
         ``wall_mask`` on its cells (the unknown cells take those within ``horizon`` m).
         With ``keep`` the tour is kept between decisions; with ``hold`` > 0 the last stop
         stays first while that lengthens the tour by at most ``hold`` of its length
         (:meth:`_first_stop`); with ``prune`` the stops the drive between the others makes
-        redundant go (:func:`prune`)."""
-        self.prune = bool(prune)
+        redundant go (:func:`prune`); with ``onward`` > 0 a tour planned afresh ends where
+        going on costs least (:meth:`_onward`)."""
+        self.prune, self.onward, self.going_on = bool(prune), float(onward), None
         self.predictor, self.horizon, self.cover = predictor, float(horizon), float(cover)
         self.keep, self.stops, self.hold = bool(keep), [], float(hold)
         self.spacing, self.min_gain, self.exact = float(spacing), int(min_gain), int(exact)
@@ -358,7 +375,8 @@ class TourChoice(Viewpoints):
         from skimage.graph import MCP_Geometric
 
         p, res = self.params, self.grid.resolution
-        plan, pred = predicted(ternary, self.predictor(ternary), self.horizon, self.grid)
+        guess = self.predictor(ternary)
+        plan, pred = predicted(ternary, guess, self.horizon, self.grid)
         unknown = ternary == UNKNOWN
         worth = None
         hidden = plan.free_mask & unknown
@@ -369,6 +387,7 @@ class TourChoice(Viewpoints):
             self.views, self.vis = visibility(plan, self.spacing, margin + 0.02,
                                               self.sensor_range, where=near)  # fmt: skip
             self.cost, _ = traversal_costs(pred, res, margin, p.wall_clearance, p.wall_cost)
+            self.going_on = self._onward(pred, guess) if self.onward > 0 else None
             r0, c0 = self.grid.world_to_cell(float(pose[0]), float(pose[1]))
             mcp = MCP_Geometric(self._open(r0, c0), fully_connected=True)
             dist, _ = mcp.find_costs([(r0, c0)])
@@ -446,7 +465,11 @@ class TourChoice(Viewpoints):
             order, fixed = self._goal_first(order, index, where, d)
         else:
             fresh = pair[:-1, :-1] if extra else pair
-            order = open_tour(fresh, exact=self.exact)
+            end = None
+            if self.going_on is not None:
+                end = self.onward * np.array([self.going_on[q] for q in points[: len(fresh)]])
+                end = np.where(np.isfinite(end), end, 1e9)
+            order = open_tour(fresh, exact=self.exact, end=end)
         if held is not None:
             order = self._hold(pair, order, index.index(held) + 1)
         first = order[0]
@@ -456,6 +479,20 @@ class TourChoice(Viewpoints):
             first, order = route[1], order if self.keep else route[1:]  # a kept tour stays whole
         self.stops = [tuple(int(v) for v in self.views[index[i - 1]]) for i in order]
         return int(index[first - 1])
+
+    def _onward(self, pred: np.ndarray, guess):
+        """Each cell's path cost (the tour's units) to the nearest cell of the planned-over
+        plan beside one that ``guess`` (the predictor's whole map) calls free beyond it:
+        where exploring goes on after the tour. None when it calls none free there."""
+        from skimage.graph import MCP_Geometric
+
+        beyond = (pred == UNKNOWN) & guess.free_mask
+        edge = ndimage.binary_dilation(beyond, iterations=2) & np.isfinite(self.cost)
+        if not edge.any():
+            return None
+        mcp = MCP_Geometric(self.cost, fully_connected=True)
+        dist, _ = mcp.find_costs(list(zip(*np.nonzero(edge), strict=True)))
+        return dist
 
     def _goal_first(self, order: list[int], index: list[int], where: dict, d):
         """A pruned kept tour's ``order`` with the last decision's goal first while it is
@@ -502,6 +539,8 @@ class TourParams(FrontierParams):
     tour orders exactly (Held-Karp). ``hold``: how much longer (a share of its length) the
     tour may grow by keeping the last stop first; 0 chooses afresh each decision.
     ``prune``: drop the stops that what the drive between the others sees makes redundant.
+    ``onward``: a tour planned afresh ends where going on to the prediction beyond
+    ``horizon`` costs least, that cost weighed by this (0: anywhere).
     ``wall_weight``: the completion calls a wall where its probability times this is the
     largest (1: the most likely class; :func:`~mapexplore.agents.completion.choose`).
     """
@@ -517,14 +556,15 @@ class TourParams(FrontierParams):
     hold: float = 0.0
     prune: bool = False
     wall_weight: float = 1.0
+    onward: float = 0.0
 
     def __post_init__(self) -> None:
         if self.horizon < 0 or not 0.0 < self.cover <= 1.0:
             raise ValueError("horizon must be ≥ 0 and cover in (0, 1]")
         if self.spacing <= 0 or self.min_gain < 1 or self.exact < 1:
             raise ValueError("spacing must be > 0, min_gain and exact at least 1")
-        if self.hold < 0 or not self.wall_weight > 0:
-            raise ValueError("hold must be ≥ 0 and wall_weight > 0")
+        if self.hold < 0 or self.onward < 0 or not self.wall_weight > 0:
+            raise ValueError("hold and onward must be ≥ 0, wall_weight > 0")
 
     def frontier(self) -> FrontierParams:
         """The frontier explorer's share of these parameters."""
@@ -547,7 +587,8 @@ class TourExplorer(TourChoice, FrontierExplorer):
                  params: TourParams, predictor, sensor_range: float) -> None:  # fmt: skip
         self.sensor_range = float(sensor_range)
         self.setup(predictor, params.horizon, params.cover, params.spacing, params.min_gain,
-                   params.exact, hold=params.hold, prune=params.prune)  # fmt: skip
+                   params.exact, hold=params.hold, prune=params.prune,
+                   onward=params.onward)  # fmt: skip
         super().__init__(grid, robot_radius, max_linear, max_angular, params.frontier())
 
     def reset(self) -> None:
