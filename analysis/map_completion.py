@@ -105,25 +105,34 @@ def collect(family: str, plans: range, every: int, cell: float, out: Path,
 
 
 # ---------------------------------------------------------------------------- fit
-def load(folders: list[Path]) -> tuple[list, list, int]:
-    """``(train, check, factor)``: lists of ``(maps, truth)`` a plan of the collected
-    ``folders``, the plans of every 10th index the check, and their coarse cell's factor."""
-    train, check, factors = [], [], set()
+def collected(folders: list[Path]) -> tuple[list, int]:
+    """``(plans, factor)``: ``(index, maps, truth)`` of each plan of the collected
+    ``folders``, and their coarse cell's factor."""
+    plans, factors = [], set()
     for data in folders:
         for f in sorted(data.glob("*.npz"), key=lambda p: int(p.name.split(".")[0])):
             if f.name.endswith(".part.npz"):
                 continue
             blob = np.load(f)
             factors.add(int(blob["factor"]))
-            (check if int(f.name.split(".")[0]) % 10 == 0 else train).append(
-                (blob["maps"], blob["truth"])
-            )
+            plans.append((int(f.name.split(".")[0]), blob["maps"], blob["truth"]))
+    if len(factors) > 1:
+        raise SystemExit(f"the folders' maps have different cells: factors {sorted(factors)}")
+    if not plans:
+        raise SystemExit(f"{', '.join(map(str, folders))}: no collected maps")
+    return plans, factors.pop()
+
+
+def load(folders: list[Path]) -> tuple[list, list, int]:
+    """``(train, check, factor)``: lists of ``(maps, truth)`` a plan of the collected
+    ``folders``, the plans of every 10th index the check, and their coarse cell's factor."""
+    plans, factor = collected(folders)
+    check = [(maps, truth) for i, maps, truth in plans if i % 10 == 0]
+    train = [(maps, truth) for i, maps, truth in plans if i % 10]
     if not train or not check:
         raise SystemExit(f"{', '.join(map(str, folders))}: too few plans (need train plans "
                          "and a check plan, of every 10th index)")  # fmt: skip
-    if len(factors) > 1:
-        raise SystemExit(f"the folders' maps have different cells: factors {sorted(factors)}")
-    return train, check, factors.pop()
+    return train, check, factor
 
 
 def sample(maps: np.ndarray, truth: np.ndarray, j: int, reach: float, cell: float,
@@ -263,20 +272,13 @@ def fit(data: list[Path], out: Path, epochs: int, seed: int, reach: float, width
 def check(data: list[Path], completion: Path, weights: list[float], reach: float) -> list[dict]:
     """:func:`evaluate`'s figures for a fitted ``completion`` over every plan of the
     collected ``data`` folders, one row a wall weight."""
-    plans, factors = [], set()
-    for folder in data:
-        for f in sorted(folder.glob("*.npz")):
-            if not f.name.endswith(".part.npz"):
-                blob = np.load(f)
-                factors.add(int(blob["factor"]))
-                plans.append((blob["maps"], blob["truth"]))
-    if not plans:
-        raise SystemExit(f"{', '.join(map(str, data))}: no collected maps")
+    plans, factor = collected(data)
+    plans = [(maps, truth) for _, maps, truth in plans]
     try:
         fitted = Completion(completion)
     except CheckpointError as exc:
         raise SystemExit(str(exc)) from None
-    if factors != {fitted.factor}:
+    if factor != fitted.factor:
         raise SystemExit(f"{completion}'s cells are not the collected maps' cells")
     rows = []
     for weight in weights:
