@@ -123,7 +123,7 @@ def test_each_committed_board_is_what_its_episodes_give(board):
 
 
 def _job(sweep: Path, name: str, algo: str, lengths: list[float], checkpoint: str | None = None,
-         max_range: float = 3.5, family: str = "rooms"):  # fmt: skip
+         max_range: float = 3.5, family: str = "rooms", seed: int = 0):  # fmt: skip
     """A benchmark job on three maze starts: paths ``lengths`` (None: C not reached)."""
     job = sweep / name
     (job / ".hydra").mkdir(parents=True)
@@ -132,6 +132,7 @@ def _job(sweep: Path, name: str, algo: str, lengths: list[float], checkpoint: st
         "env": {"lidar": {"max_range": max_range, "noise_std": 0.015}},
         "eval": {"generated_family": family, "steps_per_m2": 25},
         "study": "unseen_plans",
+        "seed": seed,
     }
     (job / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
     choices = {"hydra": {"runtime": {"choices": {"algo": algo}}}}
@@ -187,6 +188,19 @@ def test_a_board_of_an_entrant_on_one_family_only(tmp_path):
     assert ("dungeon", "frontier") not in table.index
     assert (tmp_path / "board" / "worst_frontier_rooms.png").is_file()
     assert not (tmp_path / "board" / "worst_frontier_dungeon.png").exists()
+
+
+def test_an_entrant_under_another_noise_seed_is_a_row_of_its_own(tmp_path):
+    """The reference run again with other noise (``seed=1``) is scored against seed 0's."""
+    from mapexplore.analysis.leaderboard import write
+
+    sweep = tmp_path / "sweep"
+    _job(sweep, "a", "nearest_frontier", [10.0, 12.0, 8.0])
+    _job(sweep, "b", "nearest_frontier", [11.0, 12.0, 10.0], seed=1)
+    table = write(sweep, tmp_path / "board").set_index("entrant")
+    assert set(table.index) == {"nearest_frontier", "nearest_frontier@seed1"}
+    assert table.loc["nearest_frontier@seed1", "path_ratio"] == pytest.approx(33 / 30)
+    assert table.loc["nearest_frontier@seed1", "paired_plans"] == 3
 
 
 def test_a_board_grows_by_a_sweep_and_keeps_its_entrants(tmp_path):

@@ -16,6 +16,10 @@ runs, into ``OUT/unseen_plans/``):
 * ``episodes.csv`` (every test episode, with its entrant and family) and
   ``coverage_<family>.csv`` (the curves of the figure): what the board was scored on.
 
+An entrant run with a ``seed`` other than 0 draws its sensor, odometry and SLAM noise anew
+and is a row of its own (``nearest_frontier@seed1``): the reference run again under another
+noise shows how far the ratios move with the noise alone.
+
 A board grows in pieces: a leaderboard folder given among the sweeps brings its entrants
 along (their episodes and curves), so a new entrant joins the board without the runs of the
 old ones. An entrant of a sweep replaces its copy in a folder. Every episode keeps its
@@ -49,7 +53,9 @@ def _job_config(job: Path) -> tuple[dict, dict]:
 
 def _entrant(hydra: dict, config: dict) -> tuple[str, str | None]:
     """``(entrant, family)`` of a job: its ``algo`` choice (or checkpoint; a tour explorer's
-    with its map completion's file: ``completion_tour:<stem>``) and plan family."""
+    with its map completion's file: ``completion_tour:<stem>``; run with a seed other than
+    0, its sensor, odometry and SLAM noise drawn anew: ``nearest_frontier@seed1``) and plan
+    family."""
     entrant = hydra["runtime"]["choices"].get("algo", "?")
     completion = (config.get("algo") or {}).get("completion")
     if completion:  # one tour explorer a completion file
@@ -58,6 +64,8 @@ def _entrant(hydra: dict, config: dict) -> tuple[str, str | None]:
         path = Path(str(config["checkpoint"]))
         name = path.parent.name if path.name in ("latest.pt", "best.pt") else path.stem
         entrant = f"checkpoint:{name}"
+    if config.get("seed") not in (None, 0):  # another draw of the noise: a row of its own
+        entrant = f"{entrant}@seed{config['seed']}"
     family = (config.get("eval") or {}).get("generated_family")
     return entrant, family or str((config.get("env") or {}).get("floorplan"))
 
