@@ -192,15 +192,21 @@ def test_a_board_of_an_entrant_on_one_family_only(tmp_path):
 
 def test_an_entrant_under_another_noise_seed_is_a_row_of_its_own(tmp_path):
     """The reference run again with other noise (``seed=1``) is scored against seed 0's."""
-    from mapexplore.analysis.leaderboard import write
+    from mapexplore.analysis.leaderboard import ratios, write
 
     sweep = tmp_path / "sweep"
     _job(sweep, "a", "nearest_frontier", [10.0, 12.0, 8.0])
     _job(sweep, "b", "nearest_frontier", [11.0, 12.0, 10.0], seed=1)
-    table = write(sweep, tmp_path / "board").set_index("entrant")
-    assert set(table.index) == {"nearest_frontier", "nearest_frontier@seed1"}
+    _job(sweep, "c", "frontier", [9.0, 12.0, 8.0])
+    board = write(sweep, tmp_path / "board")
+    table = board.set_index("entrant")
+    assert set(table.index) == {"nearest_frontier", "nearest_frontier@seed1", "frontier"}
     assert table.loc["nearest_frontier@seed1", "path_ratio"] == pytest.approx(33 / 30)
     assert table.loc["nearest_frontier@seed1", "paired_plans"] == 3
+    # the ratio figure: shortest first, the reference itself (no ratio) not drawn
+    assert (tmp_path / "board" / "ratios_rooms.png").is_file()
+    assert ratios(board, "rooms", tmp_path) == ["frontier", "nearest_frontier@seed1"]
+    assert ratios(board, "dungeon", tmp_path) == []
 
 
 def test_a_board_grows_by_a_sweep_and_keeps_its_entrants(tmp_path):

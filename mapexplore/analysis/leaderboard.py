@@ -12,6 +12,8 @@ runs, into ``OUT/unseen_plans/``):
 * ``failures.csv``: every episode that did not reach C, with its completeness and reason;
 * ``findings.md``: the same in sentences, numbers read from the two tables;
 * ``coverage_<family>.png``: mean completeness against distance driven;
+* ``ratios_<family>.png``: each entrant's path ratio with its interval, against parity
+  and the learned explorer's target of 0.9;
 * ``worst_<entrant>_<family>.png``: a sheet of each entrant's eight worst plans;
 * ``episodes.csv`` (every test episode, with its entrant and family) and
   ``coverage_<family>.csv`` (the curves of the figure): what the board was scored on.
@@ -285,6 +287,53 @@ def coverage(df: pd.DataFrame, family: str, out: Path) -> Path:
     return path
 
 
+#: The ratio a learned explorer aims at (docs/explorer.md), drawn on the ratio figures.
+TARGET = 0.9
+#: The ratio figures' x range; entrants beyond it are drawn at its edge with their value.
+RATIO_RANGE = (0.75, 1.5)
+
+
+def ratios(table: pd.DataFrame, family: str, out: Path) -> list[str]:
+    """Each entrant's path ratio to the reference on ``family`` with its 95 % interval,
+    shortest first, against parity and :data:`TARGET`; the reference run again under other
+    noise (``REFERENCE@seed*``) in grey. Writes ``ratios_<family>.png`` and returns the
+    entrants drawn, top to bottom (none: no figure)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = table[(table.family == family) & table.path_ratio.notna()]
+    rows = rows.sort_values("path_ratio", kind="stable").reset_index(drop=True)
+    if rows.empty:
+        return []
+    lo, hi = RATIO_RANGE
+    fig, ax = plt.subplots(figsize=(7, 1.2 + 0.28 * len(rows)))
+    for y, r in rows.iterrows():
+        noise = r.entrant.startswith(f"{REFERENCE}@")
+        color = "grey" if noise else "C0"
+        x = min(max(r.path_ratio, lo), hi)
+        ax.plot([max(r.ratio_ci_low, lo), min(r.ratio_ci_high, hi)], [y, y], color=color, lw=2)
+        ax.plot(x, y, "o", color=color)
+        if r.path_ratio > hi:  # off the scale: its value at the edge
+            ax.annotate(f"{r.path_ratio:.2f}", (hi, y), xytext=(-4, 3),
+                        textcoords="offset points", ha="right", fontsize=7)  # fmt: skip
+    ax.axvline(1.0, color="black", lw=1)
+    ax.axvline(
+        TARGET, color="C3", ls="--", lw=1, label=f"{TARGET:g}: the learned explorer's target"
+    )
+    names = [f"{r.entrant} ({r.paired_plans} plans)" for r in rows.itertuples()]
+    ax.set_yticks(range(len(rows)), names, fontsize=7)
+    ax.invert_yaxis()
+    ax.set(xlim=(lo, hi), xlabel=f"mean path to C / {REFERENCE}'s (paired bootstrap 95 %)",
+           title=f"{family}: on the plans both mapped")  # fmt: skip
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out / f"ratios_{family}.png", dpi=120)
+    plt.close(fig)
+    return list(rows.entrant)
+
+
 def worst_sheet(df: pd.DataFrame, entrant: str, family: str, out: Path, n: int = 8) -> Path | None:
     """The ``n`` plans ``entrant`` mapped worst (then took longest on) as a contact sheet;
     ``None`` where it has no episode on ``family``."""
@@ -349,6 +398,7 @@ def write(roots: Path | list[Path], out: Path) -> pd.DataFrame:
     (out / "findings.md").write_text(findings(table, fails))
     for family in sorted(df.family.dropna().unique()):
         coverage(df, family, out)
+        ratios(table, family, out)
         for entrant in sorted(df.entrant.unique()):
             worst_sheet(df, entrant, family, out)
     first = ["family", "entrant", "job"]
