@@ -207,6 +207,13 @@ def test_an_entrant_under_another_noise_seed_is_a_row_of_its_own(tmp_path):
     assert (tmp_path / "board" / "ratios_rooms.png").is_file()
     assert ratios(board, "rooms", tmp_path) == ["frontier", "nearest_frontier@seed1"]
     assert ratios(board, "dungeon", tmp_path) == []
+    # another entrant under seed 1 is scored against the reference under seed 1
+    _job(sweep, "d", "frontier", [11.0, 12.0, 9.0], seed=1)
+    table = write(sweep, tmp_path / "board").set_index("entrant")
+    assert table.loc["frontier@seed1", "path_ratio"] == pytest.approx(32 / 33)
+    assert table.loc["frontier", "path_ratio"] == pytest.approx(29 / 30)
+    findings = (tmp_path / "board" / "findings.md").read_text()
+    assert "(path ratio to `nearest_frontier@seed1` 0.970" in findings
 
 
 def test_a_board_grows_by_a_sweep_and_keeps_its_entrants(tmp_path):

@@ -20,7 +20,8 @@ runs, into ``OUT/unseen_plans/``):
 
 An entrant run with a ``seed`` other than 0 draws its sensor, odometry and SLAM noise anew
 and is a row of its own (``nearest_frontier@seed1``): the reference run again under another
-noise shows how far the ratios move with the noise alone.
+noise shows how far the ratios move with the noise alone. Another entrant under seed S is
+scored against ``nearest_frontier@seedS`` where the board has it.
 
 A board grows in pieces: a leaderboard folder given among the sweeps brings its entrants
 along (their episodes and curves), so a new entrant joins the board without the runs of the
@@ -181,10 +182,21 @@ def _check_protocol(df: pd.DataFrame) -> None:
               f"be that of the others ({known.iloc[0]})", file=sys.stderr)  # fmt: skip
 
 
+def reference_of(entrant: str, entrants) -> str:
+    """The entrant ``entrant`` is scored against: the reference under the same noise seed
+    (``nearest_frontier@seed1`` for ``frontier@seed1``) where ``entrants`` hold it, else
+    :data:`REFERENCE` (which also scores the reference's own other seeds)."""
+    _, at, seed = entrant.partition("@")
+    same = f"{REFERENCE}@{seed}"
+    return same if at and same != entrant and same in set(entrants) else REFERENCE
+
+
 def _paired(df: pd.DataFrame, entrant: str, rng: np.random.Generator) -> dict:
-    """Path lengths to C of ``entrant`` against the reference on the plans both mapped."""
+    """Path lengths to C of ``entrant`` against its reference (:func:`reference_of`) on the
+    plans both mapped."""
+    versus = reference_of(entrant, df.entrant.unique())
     mine = df[(df.entrant == entrant) & (df.success == 1)].set_index(["floorplan", "start"])
-    ref = df[(df.entrant == REFERENCE) & (df.success == 1)].set_index(["floorplan", "start"])
+    ref = df[(df.entrant == versus) & (df.success == 1)].set_index(["floorplan", "start"])
     plans = mine.index.intersection(ref.index)
     out = {"paired_plans": len(plans), "path_ratio": np.nan, "ratio_ci_low": np.nan,
            "ratio_ci_high": np.nan, "wilcoxon_p": np.nan}  # fmt: skip
@@ -365,7 +377,8 @@ def findings(table: pd.DataFrame, fails: pd.DataFrame) -> str:
             at = f"{int(round(r.success_rate * r.plans))} of {r.plans} `{r.family}` plans"
             if not pd.isna(r.path_ratio):
                 ci = f"{r.ratio_ci_low:.3f}–{r.ratio_ci_high:.3f}"
-                at += f" (path ratio to `{REFERENCE}` {r.path_ratio:.3f}, 95 % CI {ci}"
+                versus = reference_of(r.entrant, table.entrant)
+                at += f" (path ratio to `{versus}` {r.path_ratio:.3f}, 95 % CI {ci}"
                 at += f", on {r.paired_plans} plans)"
             parts.append(at)
         lines.append(f"- `{entrant}` reaches C on " + "; ".join(parts) + ".")
