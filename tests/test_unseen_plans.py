@@ -205,6 +205,8 @@ def test_an_entrant_under_another_noise_seed_is_a_row_of_its_own(tmp_path):
     assert table.loc["nearest_frontier@seed1", "paired_plans"] == 3
     # the ratio figure: shortest first, the reference itself (no ratio) not drawn
     assert (tmp_path / "board" / "ratios_rooms.png").is_file()
+    assert (tmp_path / "board" / "worst_frontier_rooms.png").is_file()
+    assert not list((tmp_path / "board").glob("worst_*@*"))  # no sheet of another draw
     assert ratios(board, "rooms", tmp_path) == ["frontier", "nearest_frontier@seed1"]
     assert ratios(board, "dungeon", tmp_path) == []
     # another entrant under seed 1 is scored against the reference under seed 1

@@ -14,7 +14,8 @@ runs, into ``OUT/unseen_plans/``):
 * ``coverage_<family>.png``: mean completeness against distance driven;
 * ``ratios_<family>.png``: each entrant's path ratio with its interval, against parity
   and the learned explorer's target of 0.9;
-* ``worst_<entrant>_<family>.png``: a sheet of each entrant's eight worst plans;
+* ``worst_<entrant>_<family>.png``: a sheet of each entrant's eight worst plans (not of
+  an entrant's other seeds);
 * ``episodes.csv`` (every test episode, with its entrant and family) and
   ``coverage_<family>.csv`` (the curves of the figure): what the board was scored on.
 
@@ -413,7 +414,8 @@ def write(roots: Path | list[Path], out: Path) -> pd.DataFrame:
         coverage(df, family, out)
         ratios(table, family, out)
         for entrant in sorted(df.entrant.unique()):
-            worst_sheet(df, entrant, family, out)
+            if "@" not in entrant:  # another noise draw of an entrant: no sheet of its own
+                worst_sheet(df, entrant, family, out)
     first = ["family", "entrant", "job"]
     df = df.drop(columns="source").sort_values(first, kind="stable")
     df[first + [c for c in df.columns if c not in first]].to_csv(out / EPISODES, index=False)
