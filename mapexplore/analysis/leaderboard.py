@@ -275,7 +275,8 @@ def curves(df: pd.DataFrame, family: str, step: float = 0.5) -> pd.DataFrame:
 
 def coverage(df: pd.DataFrame, family: str, out: Path) -> Path:
     """Mean completeness against distance driven, one line per entrant (the entrants
-    without a curve are named under the plot); the curves go to ``coverage_<family>.csv``."""
+    without a curve are named under the plot; an entrant's other noise seeds are in the
+    CSV only); the curves go to ``coverage_<family>.csv``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -283,14 +284,15 @@ def coverage(df: pd.DataFrame, family: str, out: Path) -> Path:
 
     lines = curves(df, family)
     lines.to_csv(out / f"coverage_{family}.csv", index=False)
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for entrant, c in lines.groupby("entrant", sort=True):
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    drawn = lines[~lines.entrant.str.contains("@")]  # other noise draws: in the CSV only
+    for entrant, c in drawn.groupby("entrant", sort=True):
         ax.plot(c.distance_m, c.completeness, label=f"{entrant} ({c.plans.iloc[0]} plans)")
     missing = sorted(set(df[df.family == family].entrant) - set(lines.entrant))
     ax.set(xlabel="distance driven (m)", ylabel="mean map completeness",
            title=f"unseen {family} plans (test split)")  # fmt: skip
     ax.axhline(0.93, color="grey", ls=":", lw=1)
-    ax.legend()
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     note = textwrap.fill("no trajectories kept: " + ", ".join(missing), 110) if missing else ""
     fig.text(0.01, 0.01, note, fontsize=6, va="bottom")
     path = out / f"coverage_{family}.png"
