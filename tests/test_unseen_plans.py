@@ -216,6 +216,8 @@ def test_an_entrant_under_another_noise_seed_is_a_row_of_its_own(tmp_path):
     assert table.loc["frontier", "path_ratio"] == pytest.approx(29 / 30)
     findings = (tmp_path / "board" / "findings.md").read_text()
     assert "(path ratio to `nearest_frontier@seed1` 0.970" in findings
+    assert "The noise floor on `rooms`: `nearest_frontier` under 1 other noise seed gives " \
+           "ratios 1.100 to 1.100; a ratio within 10.0% of 1" in findings  # fmt: skip
 
 
 def test_a_board_grows_by_a_sweep_and_keeps_its_entrants(tmp_path):
