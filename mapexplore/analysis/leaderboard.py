@@ -340,7 +340,7 @@ def ratios(table: pd.DataFrame, family: str, out: Path) -> list[str]:
     names = [f"{r.entrant} ({r.paired_plans} plans)" for r in rows.itertuples()]
     ax.set_yticks(range(len(rows)), names, fontsize=7)
     ax.invert_yaxis()
-    ax.set(xlim=(lo, hi), xlabel=f"mean path to C / {REFERENCE}'s (paired bootstrap 95 %)",
+    ax.set(xlim=(lo, hi), xlabel=f"mean path to C / {REFERENCE}'s (95 % interval)",
            title=f"{family}: on the plans both mapped")  # fmt: skip
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
